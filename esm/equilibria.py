@@ -21,8 +21,8 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from esm.config import field as cfg_field
-from esm.errors import SolveError
+from esm.common.strict_yaml import field as cfg_field
+from esm.common.errors import SolveError
 from esm.model import dynamics
 from esm.params import Surface, Vehicle
 
@@ -52,7 +52,7 @@ class BuildSettings:
         return np.concatenate([left, -left])
 
     def validate(self, where: str) -> None:
-        from esm.errors import ConfigError
+        from esm.common.errors import ConfigError
         if not self.radius_min_m < self.radius_max_m:
             raise ConfigError(f"{where}: field 'radius_min_m' must be < 'radius_max_m'")
 

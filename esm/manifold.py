@@ -25,8 +25,8 @@ import numpy as np
 from scipy.spatial import Delaunay
 
 from esm.equilibria import BuildSettings, EquilibriumSet, solve_equilibria
-from esm.files import write_bytes
-from esm.errors import ConfigError, EsmError, SolveError
+from esm.common.atomic_write import write_bytes
+from esm.common.errors import ConfigError, EsmError, SolveError
 from esm.params import Surface, Vehicle, params_key
 
 log = logging.getLogger(__name__)

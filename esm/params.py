@@ -11,8 +11,8 @@ import hashlib
 import json
 from pathlib import Path
 
-from esm.config import field, load_dataclass, resolve_named_file
-from esm.errors import ConfigError
+from esm.common.strict_yaml import field, load_dataclass, resolve_named_file
+from esm.common.errors import ConfigError
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 VEHICLE_DIR = DATA_DIR / "vehicles"

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from esm.errors import EsmError
+from esm.common.errors import EsmError
 from esm.model import StateIndex, state_derivative
 from esm.params import Surface, Vehicle
 

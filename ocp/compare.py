@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from esm.files import write_bytes, write_json, write_text
+from esm.common.atomic_write import write_bytes, write_json, write_text
 from ocp.optimize import MeshStudy, mesh_study, scenario, solve
 from ocp.result import OcpResult
 
@@ -115,7 +115,7 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
         settings: :class:`ocp.problem.OcpSettings` for the OCP.
 
     Raises:
-        esm.errors.EsmError: bad track, bad start, bad settings.
+        esm.common.errors.EsmError: bad track, bad start, bad settings.
     """
     problem = scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings)
     top = max(study_factors[-1], 1)

@@ -1,11 +1,11 @@
 """Exceptions raised by the :mod:`ocp` package.
 
-:class:`OcpError` derives from :class:`esm.errors.EsmError`, so the command
+:class:`OcpError` derives from :class:`esm.common.errors.EsmError`, so the command
 line front ends map it (like every other user error) to exit code 2 with a
 one-line message. Ipopt failing to converge is *not* an exception: it is
 reported in :class:`ocp.result.OcpResult` (``success``, ``status``).
 """
-from esm.errors import EsmError
+from esm.common.errors import EsmError
 
 
 class OcpError(EsmError):

@@ -19,8 +19,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from esm.config import check_mapping, field, read_yaml_mapping, schema_of
-from esm.errors import ConfigError
+from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, schema_of
+from esm.common.errors import ConfigError
 from esm.params import Surface, Vehicle, load_surface, load_vehicle
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from esm.files import write_json, write_text
+from esm.common.atomic_write import write_json, write_text
 
 #: Columns of ``mesh.csv`` (units in the names; inputs and dt per interval,
 #: the last row repeats the last interval's inputs and has dt 0).

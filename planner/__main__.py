@@ -7,7 +7,7 @@ Commands:
 
 Adding a command: write ``_add_<name>(subparsers)`` that creates its parser
 and sets ``func`` (called with the parsed arguments, returns the exit code),
-and list it in :data:`COMMANDS`. Errors of kind :class:`esm.errors.EsmError`
+and list it in :data:`COMMANDS`. Errors of kind :class:`esm.common.errors.EsmError`
 become one line on stderr and exit code 2.
 """
 from __future__ import annotations
@@ -19,8 +19,9 @@ import re
 import sys
 from pathlib import Path
 
-from esm.errors import EsmError
-from esm.files import write_json
+from esm.common.cli import run_cli
+from esm.common.errors import EsmError
+from esm.common.atomic_write import write_json
 
 
 def track_summary(road) -> str:
@@ -75,12 +76,7 @@ def _run_drive(args: argparse.Namespace) -> int:
     if not (math.isfinite(v0) and v0 > 0):
         raise PlannerError(f"--v0 must be a positive speed in m/s, got {v0}")
     out = Path(args.out) if args.out else Path("out") / "drive" / re.sub(r"[^A-Za-z0-9_.-]+", "_", road.name)
-    logging.getLogger("planner.drive").setLevel(logging.INFO)
-    if not logging.getLogger().handlers or logging.getLogger().level > logging.INFO:
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("%(message)s"))
-        logging.getLogger("planner.drive").addHandler(handler)
-        logging.getLogger("planner.drive").propagate = False
+    logging.getLogger("planner.drive").setLevel(logging.INFO)      # lap progress on stderr
     result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True,
                             tree_cycles=None)
     pt = result.plan_time_ms
@@ -140,21 +136,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    """Run the command line; return the exit code (0 ok, 2 user error)."""
+PROG = "planner"
+
+
+def _body(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(logging.INFO if args.verbose else logging.WARNING)
     if getattr(args, "func", None) is None:
         parser.print_usage(sys.stderr)
-        print("error: give a command, e.g. 'track'", file=sys.stderr)
-        return 2
-    try:
-        return int(args.func(args))
-    except EsmError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        raise EsmError("give a command: track or drive")
+    return int(args.func(args))
+
+
+def main(argv=None) -> int:
+    """Run the command line; return the exit code (0 ok, 2 user error)."""
+    return run_cli(PROG, _body, argv, level=logging.WARNING)
 
 
 if __name__ == "__main__":

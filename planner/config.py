@@ -1,7 +1,7 @@
 """Settings of the hybrid A* planner and its receding-horizon loop.
 
 Loaded strictly (unknown or missing keys, wrong types, values out of range
-give a :class:`esm.errors.ConfigError` naming the file and the field) from a
+give a :class:`esm.common.errors.ConfigError` naming the file and the field) from a
 YAML file; the shipped default is ``planner/configs/default.yaml``, which
 documents every key with its unit.
 """
@@ -11,8 +11,8 @@ import dataclasses
 import math
 from pathlib import Path
 
-from esm.config import field, load_dataclass
-from esm.errors import ConfigError
+from esm.common.strict_yaml import field, load_dataclass
+from esm.common.errors import ConfigError
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"

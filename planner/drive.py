@@ -281,7 +281,7 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
     ``v0_mps``, beta = r = 0.
 
     Raises:
-        esm.errors.EsmError: unknown track, bad config, bad arguments.
+        esm.common.errors.EsmError: unknown track, bad config, bad arguments.
     """
     from esm.manifold import load_or_build
     from esm.params import load_surface, load_vehicle

@@ -1,9 +1,9 @@
 """Exceptions raised by the :mod:`planner` package.
 
-They derive from :mod:`esm.errors`, so a front end that maps
-:class:`esm.errors.EsmError` to exit code 2 handles them too.
+They derive from :mod:`esm.common.errors`, so a front end that maps
+:class:`esm.common.errors.EsmError` to exit code 2 handles them too.
 """
-from esm.errors import ConfigError, EsmError
+from esm.common.errors import ConfigError, EsmError
 
 
 class RoadError(ConfigError):

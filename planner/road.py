@@ -41,8 +41,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from esm.config import Field, check_mapping, check_value, read_yaml_mapping, resolve_named_file
-from esm.errors import ConfigError
+from esm.common.strict_yaml import Field, check_mapping, check_value, read_yaml_mapping, resolve_named_file
+from esm.common.errors import ConfigError
 from planner.errors import RoadError
 
 log = logging.getLogger(__name__)

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from esm.errors import ConfigError
-from esm.files import write_text
+from esm.common.errors import ConfigError
+from esm.common.atomic_write import write_text
 
 TRAJECTORY_COLUMNS = ("t_s", "x_m", "y_m", "psi_rad", "v_mps", "beta_rad",
                       "yaw_rate_radps", "delta_rad", "lambda", "s_m", "d_m")

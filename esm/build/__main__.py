@@ -12,10 +12,11 @@ import sys
 import time
 from pathlib import Path
 
-from esm.config import load_dataclass
+from esm.common.cli import EXIT_OK, run_cli
+from esm.common.strict_yaml import load_dataclass
 from esm.equilibria import BuildSettings
-from esm.errors import EsmError
-from esm.files import write_json
+from esm.common.errors import EsmError
+from esm.common.atomic_write import write_json
 from esm.manifold import build
 from esm.params import load_surface, load_vehicle
 
@@ -33,30 +34,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def main(argv: list[str] | None = None) -> int:
+PROG = "esm.build"
+
+
+def _body(argv: list[str] | None) -> int:
     args = parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
-    log = logging.getLogger("esm.build")
-    try:
-        vehicle = load_vehicle(args.vehicle)
-        surface = load_surface(args.surface)
-        settings = load_dataclass(BuildSettings, args.settings) if args.settings else BuildSettings()
-        out = Path(args.out or DEFAULT_OUT.format(vehicle=vehicle.name, surface=surface.name))
-        if out.suffix != ".npz":
-            raise EsmError(f"--out {out}: the ESM file must end in .npz")
-        log.info("ESM: %s on %s, |R| %.0f..%.0f m, %d radii per direction",
-                 vehicle.name, surface.name, settings.radius_min_m, settings.radius_max_m, settings.n_radii)
-        t0 = time.perf_counter()
+    logging.getLogger().setLevel(logging.WARNING if args.quiet else logging.INFO)
+    log = logging.getLogger(PROG)
+    vehicle = load_vehicle(args.vehicle)
+    surface = load_surface(args.surface)
+    settings = load_dataclass(BuildSettings, args.settings) if args.settings else BuildSettings()
+    out = Path(args.out or DEFAULT_OUT.format(vehicle=vehicle.name, surface=surface.name))
+    if out.suffix != ".npz":
+        raise EsmError(f"--out {out}: the ESM file must end in .npz")
+    log.info("ESM: %s on %s, |R| %.0f..%.0f m, %d radii per direction",
+             vehicle.name, surface.name, settings.radius_min_m, settings.radius_max_m, settings.n_radii)
+    t0 = time.perf_counter()
 
-        def progress(done: int, total: int) -> None:
-            if done % max(1, total // 8) == 0 or done == total:
-                log.info("  radii solved: %d/%d", done, total)
+    def progress(done: int, total: int) -> None:
+        if done % max(1, total // 8) == 0 or done == total:
+            log.info("  radii solved: %d/%d", done, total)
 
-        m = build(vehicle, surface, settings, progress)
-        elapsed = time.perf_counter() - t0
-    except EsmError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    m = build(vehicle, surface, settings, progress)
+    elapsed = time.perf_counter() - t0
     m.save(out)
     summary = m.metadata() | {"build_time_s": elapsed, "file": str(out)}
     write_json(out.with_suffix(".json"), summary)
@@ -71,7 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         from esm.plots import write_pictures
         for p in write_pictures(m, out.parent, out.stem):
             log.info("picture -> %s", p)
-    return 0
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (0 done, 2 bad input)."""
+    return run_cli(PROG, _body, argv)
 
 
 if __name__ == "__main__":

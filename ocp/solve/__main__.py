@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from ocp.cli import EXIT_OK, EXIT_SOLVER_FAILED, run, scenario_parser
+from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
+from ocp.cli import scenario_parser
 
 PROG = "ocp.solve"
 
@@ -51,7 +52,7 @@ def _body(argv: Sequence[str] | None) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
-    return run(PROG, _body, argv)
+    return run_cli(PROG, _body, argv)
 
 
 if __name__ == "__main__":

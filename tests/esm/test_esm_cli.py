@@ -32,7 +32,7 @@ def _assert_clean_failure(p, tmp_path, *needles):
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     lines = p.stderr.strip().splitlines()
-    assert lines[-1].startswith("error: ") and sum(l.startswith("error: ") for l in lines) == 1
+    assert lines[-1].startswith("esm.build: error: ") and sum(": error: " in l for l in lines) == 1
     for n in needles:
         assert n in p.stderr
     assert not list(tmp_path.glob("**/*.npz"))

@@ -1,7 +1,7 @@
 """The strict YAML loader of vehicles and surfaces."""
 import pytest
 
-from esm.errors import ConfigError
+from esm.common.errors import ConfigError
 from esm.params import load_surface, load_vehicle, VEHICLE_DIR
 
 

@@ -201,7 +201,7 @@ def test_settings_file_is_strict(tmp_path):
     assert s.weights.rate_penalty is False and s.ipopt.max_iter == 50
     bad = tmp_path / "bad.yaml"
     bad.write_text("ipopt: {max_iters: 50}\n")
-    from esm.errors import ConfigError
+    from esm.common.errors import ConfigError
     with pytest.raises(ConfigError, match="max_iters"):
         load_settings(bad)
 

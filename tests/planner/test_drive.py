@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from esm.errors import ConfigError
+from esm.common.errors import ConfigError
 from esm.manifold import load_or_build
 from esm.params import load_surface, load_vehicle
 from planner.config import DEFAULT_CONFIG_PATH, load_planner_config

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from esm.errors import ConfigError, EsmError
+from esm.common.errors import ConfigError, EsmError
 from planner.errors import RoadError
 from planner.road import (Road, load_road, road_from_points, road_from_segments, shipped_tracks,
                           straight_road)

@@ -2,7 +2,7 @@
 
 One loader for vehicles, surfaces, tracks and planner/OCP settings: it reads a
 mapping, rejects unknown and missing keys, checks types and ranges, and names
-the file and the field in every error (:class:`esm.errors.ConfigError`).
+the file and the field in every error (:class:`esm.common.errors.ConfigError`).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from esm.errors import ConfigError
+from esm.common.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
