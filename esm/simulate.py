@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -36,6 +37,18 @@ class SimResult:
     def state(self, index: StateIndex) -> np.ndarray:
         """One state column by name, e.g. ``res.state(StateIndex.BETA)``."""
         return self.states[:, index]
+
+
+def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, h: float) -> np.ndarray:
+    """One classical Runge-Kutta step of ``x' = f(t, x)`` from time ``t`` [s]
+    over ``h`` [s]. ``x`` may hold one state (6,) or a batch (..., 6); ``f``
+    returns an array of the same shape. The one RK4 of the project: the
+    simulator and the planner's model-based primitives both step with it."""
+    k1 = f(t, x)
+    k2 = f(t + 0.5 * h, x + (0.5 * h) * k1)
+    k3 = f(t + 0.5 * h, x + (0.5 * h) * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def _input_at(t: float, t_s: np.ndarray, u: np.ndarray, interp: str) -> np.ndarray:
@@ -74,24 +87,19 @@ def simulate(vehicle: Vehicle, surface: Surface, x0: np.ndarray, t_s: np.ndarray
     out = np.empty((len(t_s), len(StateIndex)))
     out[0] = x
 
-    def f(t: float, xs: np.ndarray, k_interval: int) -> np.ndarray:
+    def f_interval(k_interval: int) -> Callable[[float, np.ndarray], np.ndarray]:
         if interp == "previous":
-            uk = u[k_interval]
-        else:
-            uk = _input_at(t, t_s, u, interp)
-        return state_derivative(vehicle, surface, xs, uk)
+            return lambda t, xs: state_derivative(vehicle, surface, xs, u[k_interval])
+        return lambda t, xs: state_derivative(vehicle, surface, xs, _input_at(t, t_s, u, interp))
 
     for k in range(len(t_s) - 1):
         span = t_s[k + 1] - t_s[k]
         n = max(1, math.ceil(span / dt_max_s - 1e-9))
         h = span / n
         t = t_s[k]
+        f = f_interval(k)
         for _ in range(n):
-            k1 = f(t, x, k)
-            k2 = f(t + h / 2, x + h / 2 * k1, k)
-            k3 = f(t + h / 2, x + h / 2 * k2, k)
-            k4 = f(t + h, x + h * k3, k)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x = rk4_step(f, t, x, h)
             t += h
             if not x[StateIndex.V] > 0:
                 raise EsmError(f"simulate: speed fell to {x[StateIndex.V]:.3g} m/s at t = {t:.3f} s; "

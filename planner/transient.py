@@ -1,0 +1,147 @@
+"""Full-model transient primitives: drift entries, flips and exits.
+
+The ESM family moves between steady states along straight lines in
+``(v, beta, r)``; a drifting car does not unwind that way. While the side-slip
+unwinds, the tyre forces still point to the old side, and the full model
+leaves a drift through a short counter-yaw that a linear ramp cannot show.
+This family asks the model itself: from the start's state and inputs, the
+inputs ramp linearly to a target ``(delta, lam)`` within ``ramp_s`` and are
+then held for the rest of the primitive, and all six states are integrated
+with RK4 (:func:`esm.simulate.rk4_step`'s scheme) on the one model of
+:mod:`esm.model`. The targets form a grid over the whole input box, plus the
+start's own inputs (hold), so entries, flips and exits are all among the
+children. The states are exact for these inputs (to the integration step):
+fed open loop to the model, the plan's inputs reproduce its states.
+
+Why ramp-and-hold: steering and slip cannot jump (an actuator needs some
+time, and a jump would excite the search with unphysical yaw kicks), and a
+held input lets the car settle into the response it leads to. A grid over the
+whole box, not a pattern around the start, is what makes flips reachable in
+one primitive: the interesting inputs for leaving a drift (counter-steer
+released, slip dropped) lie far from the drift's own inputs.
+
+The rollout is one CasADi ``SX`` function built from :mod:`esm.model`'s
+symbolic face (the same definition the ESM and the OCP use), mapped over the
+batch of targets, so one call integrates every child.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import casadi as ca
+import numpy as np
+
+from esm.model import StateIndex, dynamics, kinematics
+from esm.params import Surface, Vehicle
+
+log = logging.getLogger(__name__)
+
+#: Inputs of the symbolic rollout, in order.
+_ROLLOUT_INPUTS = ("v_mps", "beta_rad", "r_radps", "delta0_rad", "lam0", "delta_target_rad", "lam_target")
+
+
+@dataclasses.dataclass(frozen=True)
+class TransientRollouts:
+    """Children of one start, at every integration step, in the start's body
+    frame (origin at the start CoG, x along the start heading).
+
+    Attributes:
+        states: (C, M+1, 6) states ordered as :class:`esm.model.StateIndex`.
+        delta_rad, lam: (C, M+1) the inputs applied at each sample (the input
+            is linear between samples).
+    """
+
+    states: np.ndarray
+    delta_rad: np.ndarray
+    lam: np.ndarray
+
+
+def input_profile(u0: np.ndarray, u_target: np.ndarray, steps: int, ramp_steps: int) -> np.ndarray:
+    """Ramp-and-hold input samples: (C, steps+1) from ``u0`` (C,) to
+    ``u_target`` (C,) linearly over the first ``ramp_steps`` steps, then held."""
+    w = np.minimum(np.arange(steps + 1) / max(ramp_steps, 1), 1.0)
+    u0 = np.asarray(u0, dtype=float)[:, None]
+    return u0 + w * (np.asarray(u_target, dtype=float)[:, None] - u0)
+
+
+class TransientModel:
+    """Integrates ramp-and-hold input profiles on the full model, in batches.
+
+    Args:
+        vehicle, surface: the car and the surface.
+        dt_s: integration (and output) step [s].
+        steps: integration steps in one primitive.
+        ramp_steps: steps over which the inputs ramp to their target
+            (``ramp_s = ramp_steps dt_s``); the input is linear between
+            samples, so the ramp is exact.
+    """
+
+    def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int):
+        if not 1 <= ramp_steps <= steps:
+            raise ValueError(f"ramp_steps must be in [1, {steps}], got {ramp_steps}")
+        self.vehicle, self.surface = vehicle, surface
+        self.dt_s, self.steps, self.ramp_steps = float(dt_s), int(steps), int(ramp_steps)
+        self._one = self._build()
+        self._mapped: dict[int, ca.Function] = {}
+
+    def _build(self) -> ca.Function:
+        """The symbolic rollout of one child: ``z (7) -> states (6, M+1)``."""
+        veh, sur = self.vehicle, self.surface
+        z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
+        v0, b0, r0, d0, l0, dT, lT = (z[i] for i in range(len(_ROLLOUT_INPUTS)))
+        h, M, ramp_t = self.dt_s, self.steps, self.ramp_steps * self.dt_s
+        S = StateIndex
+        v_floor = veh.v_min_mps
+
+        def rhs(t: float, x: ca.SX) -> ca.SX:
+            w = min(t / ramp_t, 1.0)               # t is a number: the profile is known in advance
+            delta, lam = d0 + w * (dT - d0), l0 + w * (lT - l0)
+            v = ca.fmax(x[S.V], v_floor)           # the model needs v > 0; such children are dropped
+            dyn = dynamics(veh, sur, v, x[S.BETA], x[S.R], delta, lam)
+            xd, yd = kinematics(x[S.V], x[S.BETA], x[S.PSI])
+            out = [None] * len(S)
+            out[S.X], out[S.Y], out[S.PSI] = xd, yd, x[S.R]
+            out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
+            return ca.vertcat(*out)
+
+        x0 = [None] * len(S)
+        x0[S.X], x0[S.Y], x0[S.PSI], x0[S.V], x0[S.BETA], x0[S.R] = 0.0, 0.0, 0.0, v0, b0, r0
+        x = ca.vertcat(*x0)
+        samples = [x]
+        for j in range(M):
+            t = j * h
+            k1 = rhs(t, x)
+            k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1)
+            k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2)
+            k4 = rhs(t + h, x + h * k3)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            samples.append(x)
+        return ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
+
+    def rollouts(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
+                 delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientRollouts:
+        """Integrate one start under each target input (C,).
+
+        Args:
+            v_mps, beta_rad, r_radps: the start's dynamic state.
+            delta0_rad, lam0: the inputs applied at the start.
+            delta_target_rad, lam_target: (C,) the targets of the ramps.
+        """
+        dT = np.asarray(delta_target_rad, dtype=float)
+        lT = np.asarray(lam_target, dtype=float)
+        C = len(dT)
+        if C == 0:
+            e = np.zeros((0, self.steps + 1))
+            return TransientRollouts(np.zeros((0, self.steps + 1, len(StateIndex))), e, e)
+        fm = self._mapped.get(C)
+        if fm is None:
+            fm = self._mapped[C] = self._one.map(C)
+        Z = np.empty((len(_ROLLOUT_INPUTS), C))
+        Z[0], Z[1], Z[2], Z[3], Z[4] = v_mps, beta_rad, r_radps, delta0_rad, lam0
+        Z[5], Z[6] = dT, lT
+        flat = np.asarray(fm(Z))                              # (6, C (M+1)), child-major blocks
+        states = flat.reshape(len(StateIndex), C, self.steps + 1).transpose(1, 2, 0)
+        delta = input_profile(np.full(C, delta0_rad), dT, self.steps, self.ramp_steps)
+        lam = input_profile(np.full(C, lam0), lT, self.steps, self.ramp_steps)
+        return TransientRollouts(np.ascontiguousarray(states), delta, lam)

@@ -1,0 +1,77 @@
+"""Full-model transient primitives (planner.transient) against the model."""
+import numpy as np
+import pytest
+
+from esm.model import StateIndex as S
+from esm.simulate import simulate
+from planner.transient import TransientModel, input_profile
+
+DT, STEPS, RAMP = 0.02, 40, 10
+
+
+@pytest.fixture(scope="module")
+def model(vehicle, gravel):
+    return TransientModel(vehicle, gravel, DT, STEPS, RAMP)
+
+
+def _equilibrium(manifold, R_m, beta_rad):
+    """The manifold's equilibrium nearest to (R, beta)."""
+    i = int(np.argmin(np.abs(manifold.R_m - R_m) / abs(R_m) + np.abs(manifold.beta_rad - beta_rad)))
+    return (manifold.v_mps[i], manifold.beta_rad[i], manifold.yaw_rate_radps[i], manifold.delta_rad[i],
+            manifold.lam[i], manifold.R_m[i])
+
+
+def test_input_profile_ramps_then_holds():
+    u = input_profile(np.array([0.1, -0.2]), np.array([0.5, 0.2]), 40, 10)
+    np.testing.assert_allclose(u[:, 0], [0.1, -0.2])
+    np.testing.assert_allclose(u[:, 5], [0.3, 0.0])
+    np.testing.assert_allclose(u[:, 10:], np.array([[0.5], [0.2]]) * np.ones(31))
+
+
+def test_holding_an_equilibrium_stays_there(model, manifold):
+    v, b, r, d, lam, R = _equilibrium(manifold, -15.0, 0.4)
+    ro = model.rollouts(v, b, r, d, lam, np.array([d]), np.array([lam]))
+    st = ro.states[0]
+    assert np.max(np.abs(st[:, S.V] - v)) < 1e-6
+    assert np.max(np.abs(st[:, S.BETA] - b)) < 1e-6
+    assert np.max(np.abs(st[:, S.R] - r)) < 1e-6
+    # and the CoG runs on the circle of radius R = v / r about (0, R) in the start frame
+    # (the velocity points at beta from the body axis, so the centre is rotated by beta)
+    cx, cy = -R * np.sin(b), R * np.cos(b)
+    np.testing.assert_allclose(np.hypot(st[:, S.X] - cx, st[:, S.Y] - cy), abs(R), atol=1e-4)
+
+
+def test_rollouts_match_the_simulator(model, vehicle, gravel):
+    dT = np.array([-0.6, -0.2, 0.0, 0.3, 0.6])
+    lT = np.array([-0.5, 0.0, 0.4, 1.0, 1.5])
+    ro = model.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
+    t = np.arange(STEPS + 1) * DT
+    for i in range(len(dT)):
+        u = np.column_stack([ro.delta_rad[i], ro.lam[i]])
+        sim = simulate(vehicle, gravel, ro.states[i, 0], t, u, dt_max_s=0.002)     # 10x finer steps
+        end_err = np.abs(sim.states[-1] - ro.states[i, -1])
+        assert np.hypot(end_err[S.X], end_err[S.Y]) < 0.01
+        assert end_err[S.PSI] < 0.005 and end_err[S.BETA] < 0.005
+        # with the simulator on the same step the arithmetic is the same
+        same = simulate(vehicle, gravel, ro.states[i, 0], t, u, dt_max_s=DT)
+        np.testing.assert_allclose(same.states, ro.states[i], rtol=0, atol=1e-9)
+
+
+def test_a_deep_drift_unwinds_within_two_primitives(model, manifold, vehicle):
+    """From the beta = -0.6 equilibrium on a left turn of about 25 m, two
+    ramp-and-hold primitives over the input grid reach |beta| < 0.1."""
+    v, b, r, d, lam, _ = _equilibrium(manifold, 24.7, -0.6)
+    assert b == pytest.approx(-0.6, abs=0.02)
+    dT = np.repeat(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, 9), 5)
+    lT = np.tile(np.linspace(vehicle.lam_min, vehicle.lam_max, 5), 9)
+    first = model.rollouts(v, b, r, d, lam, dT, lT)
+    assert np.min(np.abs(first.states[:, -1, S.BETA])) > 0.1        # one primitive is not enough
+    best = np.inf
+    for i in range(len(dT)):
+        e = first.states[i, -1]
+        if not vehicle.v_min_mps <= e[S.V] <= vehicle.v_max_mps:
+            continue
+        second = model.rollouts(e[S.V], e[S.BETA], e[S.R], dT[i], lT[i], dT, lT)
+        ok = second.states[:, :, S.V].min(axis=1) >= vehicle.v_min_mps
+        best = min(best, float(np.min(np.abs(second.states[ok, -1, S.BETA]))))
+    assert best < 0.1
