@@ -35,7 +35,7 @@ def main() -> None:
     veh, sur = load_vehicle(), load_surface()
     m = load_or_build(veh, sur)
     cfg = load_planner_config(args.config)
-    target_max = cfg.replan_period_s * 1e3
+    target_max = cfg.timing.replan_period_s * 1e3
     for track in args.tracks:
         road = load_road(track)
         v0 = 13.0 if road.closed else 12.0

@@ -1,21 +1,33 @@
 """Settings of the hybrid A* planner and its receding-horizon loop.
 
-Loaded strictly (unknown or missing keys, wrong types, values out of range
-give a :class:`esm.common.errors.ConfigError` naming the file and the field) from a
-YAML file; the shipped default is ``planner/configs/default.yaml``, which
+A :class:`PlannerConfig` is made of six frozen sections (``timing``,
+``grid``, ``primitives``, ``costs``, ``terminal``, ``road``), read from the
+sections of the same names of a YAML file. Loading is strict, like every data
+file of the project (:mod:`esm.common.strict_yaml`): unknown sections or
+keys, wrong types and values out of range give a
+:class:`esm.common.errors.ConfigError` naming the file, the section and the
+field. The shipped default is ``planner/configs/default.yaml``, which
 documents every key with its unit.
+
+A file may name a ``base:`` (a shipped config name such as ``default``, or a
+path relative to the file) and give only what differs from it, section by
+section and key by key. The result is validated like a complete file; only a
+file without a base must hold every key.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any, Mapping
 
-from esm.common.strict_yaml import field, load_dataclass
 from esm.common.errors import ConfigError
+from esm.common.strict_yaml import Field, check_mapping, check_value, field, read_yaml_mapping, schema_of
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
+BASE_KEY = "base"
+"""Top-level key of a variant file naming the file it overrides."""
 
 
 def _is_multiple(a: float, b: float) -> bool:
@@ -24,11 +36,23 @@ def _is_multiple(a: float, b: float) -> bool:
     return abs(q - round(q)) < 1e-9 * max(1.0, q) and round(q) >= 1
 
 
-@dataclasses.dataclass(frozen=True)
-class PlannerConfig:
-    """Every tuning value of the planner (units in the names; SI)."""
+def _numbers(where: str, key: str, value: list, spec: Field) -> tuple[float, ...]:
+    """A YAML list of numbers as a tuple of floats, each within the field's
+    ``[low, high]``; at least one number."""
+    if len(value) == 0:
+        raise ConfigError(f"{where}: field '{key}' must list at least one number")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"{where}: field '{key}' must list numbers, got {v!r}")
+        if not spec.low <= v <= spec.high:
+            raise ConfigError(f"{where}: field '{key}' values must lie in [{spec.low}, {spec.high}], got {v}")
+    return tuple(float(v) for v in value)
 
-    # --- time discretisation ------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class TimingConfig:
+    """Time discretisation and the node budget of one search."""
+
     primitive_duration_s: float = field(float, "s", positive=True, high=5.0,
                                         doc="duration Ts of one motion primitive")
     horizon_primitives: int = field(int, "", positive=True, high=31,
@@ -39,113 +63,8 @@ class PlannerConfig:
                                 doc="sub-step at which the footprint is checked against the road during the search")
     replan_period_s: float = field(float, "s", positive=True, doc="T_rep: time between two replanning cycles")
     planning_time_s: float = field(float, "s", low=0.0,
-                                   doc="T_plan: planning-time compensation; a cycle plans from the state predicted this far ahead")
+                                   doc="T_plan: a cycle plans from the state predicted this far ahead")
     max_expansions: int = field(int, "", positive=True, doc="N_timeout: node budget (closed nodes) of one search")
-
-    # --- search grid (hybrid A* cells) --------------------------------------
-    cell_s_m: float = field(float, "m", positive=True, doc="cell size along the road (Frenet s)")
-    cell_d_m: float = field(float, "m", positive=True, doc="cell size across the road (Frenet d)")
-    cell_psi_rad: float = field(float, "rad", positive=True, doc="cell size of the yaw angle")
-    cell_v_mps: float = field(float, "m/s", positive=True, doc="cell size of the speed")
-    cell_beta_rad: float = field(float, "rad", positive=True, doc="cell size of the side-slip angle")
-    cell_r_radps: float = field(float, "rad/s", positive=True, doc="cell size of the yaw rate")
-
-    # --- ESM primitives -------------------------------------------------------
-    esm_r_offsets_radps: list = field(list, "rad/s",
-                                      doc="non-negative yaw-rate offsets of the target pattern (mirrored), denser near 0")
-    esm_beta_offsets_rad: list = field(list, "rad",
-                                       doc="non-negative side-slip offsets of the target pattern (mirrored), denser near 0")
-    esm_speed_offsets_mps: list = field(list, "m/s",
-                                        doc="speed offsets added to the ESM speed of each target (0 = on the manifold)")
-    lattice_beta_rad: float = field(float, "rad", positive=True, doc="lattice of the target side-slip angles")
-    lattice_r_radps: float = field(float, "rad/s", positive=True, doc="lattice of the target yaw rates")
-    lattice_v_mps: float = field(float, "m/s", positive=True, doc="lattice of the straight-driving target speeds")
-    accel_limit_scale: float = field(float, "", positive=True, high=1.0,
-                                     doc="share of the traction limit a primitive may use for speeding up")
-    brake_limit_scale: float = field(float, "", positive=True, high=1.0,
-                                     doc="share of the braking limit a primitive may use for slowing down")
-    straight_speed_fractions: list = field(list, "",
-                                           doc="straight family (beta = r = 0): speed changes as fractions of the limits, in [-1, 1]")
-
-    # --- bicycle-model primitives --------------------------------------------
-    bicycle_enabled: bool = field(bool, doc="also expand linear bicycle-model primitives near straight driving")
-    bicycle_beta_lin_rad: float = field(float, "rad", positive=True, doc="beta_lin: |beta| bound of the linear region")
-    bicycle_r_lin_radps: float = field(float, "rad/s", positive=True, doc="r_lin: |r| bound of the linear region")
-    bicycle_n_delta: int = field(int, "", positive=True, high=25, doc="steering values of the bicycle expansion")
-    bicycle_n_lam: int = field(int, "", positive=True, high=25, doc="rear-slip values of the bicycle expansion")
-    bicycle_dt_s: float = field(float, "s", positive=True, doc="RK4 step of the bicycle model")
-
-    # --- cost and heuristic -----------------------------------------------------
-    heuristic_weight: float = field(float, "", low=1.0, high=10.0,
-                                    doc="weight on the (admissible) heuristic; 1 = plain A*, > 1 greedier")
-    augmentations_enabled: bool = field(bool, doc="false = plain search (no augmentation terms, heuristic weight 1, top-speed bound)")
-    heuristic_envelope: bool = field(bool, doc="bound progress by a corner-speed envelope from the ESM (else the paper's top-speed bound)")
-    envelope_window_m: float = field(float, "m", positive=True, doc="window over which the road curvature is averaged for the envelope")
-    envelope_width_share: float = field(float, "", low=0.0, high=3.0, doc="share of the usable road width added to the corner radius of the envelope")
-    feasibility_tol_mps2: float = field(float, "m/s^2", positive=True, doc="largest gap between the acceleration a primitive needs and the nearest one the model produces over the input grid")
-    feasibility_n_delta: int = field(int, "", low=2, high=101, doc="steering values of the input grid of the drivability check")
-    feasibility_n_lam: int = field(int, "", low=2, high=101, doc="rear-slip values of the input grid of the drivability check")
-    feasibility_check_fractions: tuple = field(list, "", doc="fractions of the primitive (0..1) at which drivability is checked")
-    straight_reach_beta_rad: float = field(float, "rad", low=0.0, doc="straight-family targets are offered from starts with |beta| up to this")
-    straight_reach_r_radps: float = field(float, "rad/s", low=0.0, doc="straight-family targets are offered from starts with |r| up to this")
-    prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road edge before reaching it")
-    lateral_accel_share: float = field(float, "", positive=True, high=2.0, doc="share of the ESM's largest steady lateral acceleration assumed by the lateral viability check")
-    prune_overspeed: bool = field(bool, doc="drop children above the braking envelope (they cannot slow down for the next corner); needs the envelope")
-    envelope_beta_max_rad: float = field(float, "rad", positive=True, doc="the envelope's corner speeds come from equilibria with |beta| up to this")
-    w_overspeed_m_per_mps: float = field(float, "m/(m/s)", low=0.0, doc="cost-to-go per m/s a node is above the braking envelope at its station: speed it cannot shed before the next corner (0 = off; needs the envelope)")
-    w_dv_m_per_mps2: float = field(float, "m/(m/s)^2", low=0.0, doc="cost per squared speed change of a primitive (0 = off)")
-    w_dbeta_m_per_rad2: float = field(float, "m/rad^2", low=0.0, doc="cost per squared side-slip change (0 = off)")
-    w_dr_m_per_radps2: float = field(float, "m/(rad/s)^2", low=0.0, doc="cost per squared yaw-rate change (0 = off)")
-    w_edge_m: float = field(float, "m", low=0.0, doc="cost of touching the road edge, falling quadratically to 0 at edge_band_m (0 = off)")
-    edge_band_m: float = field(float, "m", positive=True, doc="distance from the edge inside which the edge cost applies")
-    w_siblings_m: float = field(float, "m", low=0.0, doc="cost of a node all of whose siblings are infeasible, scaled by the infeasible share (0 = off)")
-    w_term_beta_m_per_rad2: float = field(float, "m/rad^2", low=0.0, doc="terminal cost at the horizon per squared side-slip the road ahead does not call for: all of |beta| if it drifts against the curve ahead (or the road ahead is straight), the part beyond terminal_beta_free_rad if it drifts with it (0 = off)")
-    w_term_r_m_per_radps2: float = field(float, "m/(rad/s)^2", low=0.0, doc="terminal cost at the horizon per squared gap between the yaw rate and v times the mean curvature ahead (0 = off)")
-    w_term_course_m_per_rad2: float = field(float, "m/rad^2", low=0.0, doc="terminal cost at the horizon per squared course error psi + beta - theta(s) against the road (0 = off)")
-    w_term_overspeed_m_per_mps2: float = field(float, "m/(m/s)^2", low=0.0, doc="terminal cost at the horizon per squared m/s above terminal_envelope_share times the braking envelope (0 = off; needs the envelope)")
-    terminal_envelope_share: float = field(float, "", positive=True, high=1.0, doc="share of the braking envelope above which the terminal speed cost applies")
-    terminal_lookahead_s: float = field(float, "s", low=0.0, doc="the terminal cost reads the road's mean curvature over [s, s + v T] with T this")
-    terminal_beta_free_rad: float = field(float, "rad", low=0.0, doc="side-slip drifting with the curve ahead that the terminal cost leaves free")
-    terminal_kappa_straight_1pm: float = field(float, "1/m", low=0.0, doc="|mean curvature ahead| below this counts as straight for the terminal cost")
-    terminal_every_depth: bool = field(bool, doc="also add the terminal cost to the heuristic of the nodes before the horizon")
-    goal_lookahead: bool = field(bool, doc="accept a horizon node as the goal only if at least one of its children is on the road and within the envelope; else treat it as a dead end and search on")
-
-    # --- road ------------------------------------------------------------------
-    road_margin_m: float = field(float, "m", low=0.0, high=2.0,
-                                 doc="footprint corners must stay this far inside the edges during the search")
-    raster_cell_m: float = field(float, "m", positive=True, high=2.0, doc="cell of the road raster used by the search")
-
-    def validate(self, where: str) -> None:
-        """Cross-field checks; raise :class:`ConfigError` naming ``where``."""
-        dt = self.integration_step_s
-        for key in ("primitive_duration_s", "check_step_s", "replan_period_s", "bicycle_dt_s"):
-            if not _is_multiple(getattr(self, key), dt):
-                raise ConfigError(f"{where}: field '{key}' [s] must be a whole multiple of "
-                                  f"'integration_step_s' ({dt} s), got {getattr(self, key)}")
-        if self.planning_time_s > 0 and not _is_multiple(self.planning_time_s, dt):
-            raise ConfigError(f"{where}: field 'planning_time_s' [s] must be a whole multiple of "
-                              f"'integration_step_s' ({dt} s), got {self.planning_time_s}")
-        for key in ("check_step_s", "bicycle_dt_s"):
-            if not _is_multiple(self.primitive_duration_s, getattr(self, key)):
-                raise ConfigError(f"{where}: field 'primitive_duration_s' must be a whole multiple of '{key}'")
-        if self.planning_time_s > self.replan_period_s:
-            raise ConfigError(f"{where}: field 'planning_time_s' ({self.planning_time_s} s) must be <= "
-                              f"'replan_period_s' ({self.replan_period_s} s)")
-        if self.replan_period_s > self.horizon_primitives * self.primitive_duration_s:
-            raise ConfigError(f"{where}: field 'replan_period_s' must not exceed the horizon "
-                              f"(horizon_primitives x primitive_duration_s)")
-        for key, lo, hi in (("esm_r_offsets_radps", 0.0, 2.0), ("esm_beta_offsets_rad", 0.0, 1.5),
-                            ("esm_speed_offsets_mps", -10.0, 10.0), ("straight_speed_fractions", -1.0, 1.0),
-                            ("feasibility_check_fractions", 0.0, 1.0)):
-            values = getattr(self, key)
-            if len(values) == 0:
-                raise ConfigError(f"{where}: field '{key}' must list at least one number")
-            for v in values:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ConfigError(f"{where}: field '{key}' must list numbers, got {v!r}")
-                if not lo <= v <= hi:
-                    raise ConfigError(f"{where}: field '{key}' values must lie in [{lo}, {hi}], got {v}")
-            object.__setattr__(self, key, tuple(float(v) for v in values))
 
     @property
     def steps_per_primitive(self) -> int:
@@ -157,15 +76,295 @@ class PlannerConfig:
         """Planning horizon k_hor * Ts [s]."""
         return self.horizon_primitives * self.primitive_duration_s
 
-    def to_dict(self) -> dict:
-        """Plain dict (lists for the pattern fields), e.g. for summary.json."""
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+    def validate(self, where: str) -> None:
+        """Checks between the timing fields; raise :class:`ConfigError` naming ``where``."""
+        dt = self.integration_step_s
+        for key in ("primitive_duration_s", "check_step_s", "replan_period_s"):
+            if not _is_multiple(getattr(self, key), dt):
+                raise ConfigError(f"{where}: field 'timing.{key}' [s] must be a whole multiple of "
+                                  f"'timing.integration_step_s' ({dt} s), got {getattr(self, key)}")
+        if self.planning_time_s > 0 and not _is_multiple(self.planning_time_s, dt):
+            raise ConfigError(f"{where}: field 'timing.planning_time_s' [s] must be a whole multiple of "
+                              f"'timing.integration_step_s' ({dt} s), got {self.planning_time_s}")
+        if not _is_multiple(self.primitive_duration_s, self.check_step_s):
+            raise ConfigError(f"{where}: field 'timing.primitive_duration_s' must be a whole multiple of "
+                              f"'timing.check_step_s'")
+        if self.planning_time_s > self.replan_period_s:
+            raise ConfigError(f"{where}: field 'timing.planning_time_s' ({self.planning_time_s} s) must be <= "
+                              f"'timing.replan_period_s' ({self.replan_period_s} s)")
+        if self.replan_period_s > self.horizon_s:
+            raise ConfigError(f"{where}: field 'timing.replan_period_s' must not exceed the horizon "
+                              f"(timing.horizon_primitives x timing.primitive_duration_s)")
+
+
+@dataclasses.dataclass(frozen=True)
+class GridConfig:
+    """Cell sizes of the hybrid A* grid (Frenet position, yaw, dynamic state)."""
+
+    cell_s_m: float = field(float, "m", positive=True, doc="cell size along the road (Frenet s)")
+    cell_d_m: float = field(float, "m", positive=True, doc="cell size across the road (Frenet d)")
+    cell_psi_rad: float = field(float, "rad", positive=True, doc="cell size of the yaw angle")
+    cell_v_mps: float = field(float, "m/s", positive=True, doc="cell size of the speed")
+    cell_beta_rad: float = field(float, "rad", positive=True, doc="cell size of the side-slip angle")
+    cell_r_radps: float = field(float, "rad/s", positive=True, doc="cell size of the yaw rate")
+
+
+@dataclasses.dataclass(frozen=True)
+class PrimitivesConfig:
+    """The ESM, straight and bicycle families and the drivability check of every primitive."""
+
+    esm_r_offsets_radps: tuple[float, ...] = field(
+        list, "rad/s", low=0.0, high=2.0,
+        doc="non-negative yaw-rate offsets of the target pattern (mirrored), denser near 0")
+    esm_beta_offsets_rad: tuple[float, ...] = field(
+        list, "rad", low=0.0, high=1.5,
+        doc="non-negative side-slip offsets of the target pattern (mirrored), denser near 0")
+    esm_speed_offsets_mps: tuple[float, ...] = field(
+        list, "m/s", low=-10.0, high=10.0,
+        doc="speed offsets added to the ESM speed of each target (0 = on the manifold)")
+    lattice_beta_rad: float = field(float, "rad", positive=True, doc="lattice of the target side-slip angles")
+    lattice_r_radps: float = field(float, "rad/s", positive=True, doc="lattice of the target yaw rates")
+    lattice_v_mps: float = field(float, "m/s", positive=True, doc="lattice of the straight-driving target speeds")
+    accel_limit_scale: float = field(float, "", positive=True, high=1.0,
+                                     doc="share of the traction limit a primitive may use for speeding up")
+    brake_limit_scale: float = field(float, "", positive=True, high=1.0,
+                                     doc="share of the braking limit a primitive may use for slowing down")
+    straight_reach_beta_rad: float = field(float, "rad", low=0.0,
+                                           doc="straight-family targets are offered from starts with |beta| up to this")
+    straight_reach_r_radps: float = field(float, "rad/s", low=0.0,
+                                          doc="straight-family targets are offered from starts with |r| up to this")
+    straight_speed_fractions: tuple[float, ...] = field(
+        list, "", low=-1.0, high=1.0,
+        doc="straight family (beta = r = 0): speed changes as fractions of the braking / traction limit")
+    bicycle_enabled: bool = field(bool, doc="also expand linear bicycle-model primitives near straight driving")
+    bicycle_beta_lin_rad: float = field(float, "rad", positive=True, doc="beta_lin: |beta| bound of the linear region")
+    bicycle_r_lin_radps: float = field(float, "rad/s", positive=True, doc="r_lin: |r| bound of the linear region")
+    bicycle_n_delta: int = field(int, "", positive=True, high=25, doc="steering values of the bicycle expansion")
+    bicycle_n_lam: int = field(int, "", positive=True, high=25, doc="rear-slip values of the bicycle expansion")
+    bicycle_dt_s: float = field(float, "s", positive=True, doc="RK4 step of the bicycle model")
+    feasibility_tol_mps2: float = field(float, "m/s^2", positive=True,
+                                        doc="largest gap between the acceleration a primitive needs and the "
+                                            "nearest one the model produces over the input grid")
+    feasibility_n_delta: int = field(int, "", low=2, high=101,
+                                     doc="steering values of the input grid of the drivability check")
+    feasibility_n_lam: int = field(int, "", low=2, high=101,
+                                   doc="rear-slip values of the input grid of the drivability check")
+    feasibility_check_fractions: tuple[float, ...] = field(
+        list, "", low=0.0, high=1.0, doc="fractions of the primitive (0..1) at which drivability is checked")
+
+
+@dataclasses.dataclass(frozen=True)
+class CostsConfig:
+    """Heuristic, corner-speed envelope, prunes and the weights of the step costs."""
+
+    heuristic_weight: float = field(float, "", low=1.0, high=10.0,
+                                    doc="weight on the heuristic; 1 = plain A*, > 1 greedier")
+    augmentations_enabled: bool = field(bool, doc="false = plain search (no augmentation terms, heuristic "
+                                                  "weight 1, top-speed bound)")
+    heuristic_envelope: bool = field(bool, doc="bound progress by a corner-speed envelope from the ESM "
+                                               "(else the paper's top-speed bound)")
+    envelope_window_m: float = field(float, "m", positive=True,
+                                     doc="window over which the road curvature is averaged for the envelope")
+    envelope_width_share: float = field(float, "", low=0.0, high=3.0,
+                                        doc="share of the usable road width added to the corner radius of the envelope")
+    envelope_beta_max_rad: float = field(float, "rad", positive=True,
+                                         doc="the envelope's corner speeds come from equilibria with |beta| up to this")
+    prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road "
+                                          "edge before reaching it")
+    lateral_accel_share: float = field(float, "", positive=True, high=2.0,
+                                       doc="share of the ESM's largest steady lateral acceleration assumed by "
+                                           "the lateral viability check")
+    prune_overspeed: bool = field(bool, doc="drop children above the braking envelope; needs the envelope")
+    w_overspeed_m_per_mps: float = field(float, "m/(m/s)", low=0.0,
+                                         doc="cost-to-go per m/s a node is above the braking envelope at its "
+                                             "station (0 = off; needs the envelope)")
+    w_dv_m_per_mps2: float = field(float, "m/(m/s)^2", low=0.0,
+                                   doc="cost per squared speed change of a primitive (0 = off)")
+    w_dbeta_m_per_rad2: float = field(float, "m/rad^2", low=0.0, doc="cost per squared side-slip change (0 = off)")
+    w_dr_m_per_radps2: float = field(float, "m/(rad/s)^2", low=0.0, doc="cost per squared yaw-rate change (0 = off)")
+    w_edge_m: float = field(float, "m", low=0.0, doc="cost of touching the road edge, falling quadratically "
+                                                     "to 0 at edge_band_m (0 = off)")
+    edge_band_m: float = field(float, "m", positive=True,
+                               doc="distance from the edge inside which the edge cost applies")
+    w_siblings_m: float = field(float, "m", low=0.0, doc="cost of a node all of whose siblings are infeasible, "
+                                                         "scaled by the infeasible share (0 = off)")
+
+
+@dataclasses.dataclass(frozen=True)
+class TerminalConfig:
+    """Terminal viability: how well a horizon node suits the road that follows."""
+
+    w_term_beta_m_per_rad2: float = field(float, "m/rad^2", low=0.0,
+                                          doc="terminal cost per squared side-slip the road ahead does not call "
+                                              "for (0 = off)")
+    w_term_r_m_per_radps2: float = field(float, "m/(rad/s)^2", low=0.0,
+                                         doc="terminal cost per squared gap between r and v times the mean "
+                                             "curvature ahead (0 = off)")
+    w_term_course_m_per_rad2: float = field(float, "m/rad^2", low=0.0,
+                                            doc="terminal cost per squared course error psi + beta - theta(s) "
+                                                "(0 = off)")
+    w_term_overspeed_m_per_mps2: float = field(float, "m/(m/s)^2", low=0.0,
+                                               doc="terminal cost per squared m/s above terminal_envelope_share "
+                                                   "times the braking envelope (0 = off; needs the envelope)")
+    terminal_envelope_share: float = field(float, "", positive=True, high=1.0,
+                                           doc="share of the braking envelope above which the terminal speed "
+                                               "cost applies")
+    terminal_lookahead_s: float = field(float, "s", low=0.0,
+                                        doc="the terminal cost reads the mean curvature over [s, s + v T], T this")
+    terminal_beta_free_rad: float = field(float, "rad", low=0.0,
+                                          doc="side-slip drifting with the curve ahead that the terminal cost "
+                                              "leaves free")
+    terminal_kappa_straight_1pm: float = field(float, "1/m", low=0.0,
+                                               doc="|mean curvature ahead| below this counts as straight")
+    terminal_every_depth: bool = field(bool, doc="also add the terminal cost to the heuristic of the nodes "
+                                                 "before the horizon")
+    goal_lookahead: bool = field(bool, doc="a horizon node is the goal only if one of its children is on the "
+                                           "road and within the envelope; else it is a dead end")
+
+
+@dataclasses.dataclass(frozen=True)
+class RoadConfig:
+    """The road as the search sees it."""
+
+    road_margin_m: float = field(float, "m", low=0.0, high=2.0,
+                                 doc="footprint corners must stay this far inside the edges during the search")
+    raster_cell_m: float = field(float, "m", positive=True, high=2.0, doc="cell of the road raster used by the search")
+
+
+def _section(cls: type, doc: str) -> Any:
+    """Dataclass field of :class:`PlannerConfig` holding one section."""
+    return dataclasses.field(metadata={"section": cls, "doc": doc})
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Every tuning value of the planner, in sections (units in the names; SI)."""
+
+    timing: TimingConfig = _section(TimingConfig, "time discretisation and node budget")
+    grid: GridConfig = _section(GridConfig, "cells of the hybrid A* grid")
+    primitives: PrimitivesConfig = _section(PrimitivesConfig, "motion primitive families and drivability")
+    costs: CostsConfig = _section(CostsConfig, "heuristic, envelope, prunes and step-cost weights")
+    terminal: TerminalConfig = _section(TerminalConfig, "terminal-viability terms and goal look-ahead")
+    road: RoadConfig = _section(RoadConfig, "road margin and raster")
+
+    @staticmethod
+    def sections() -> dict[str, type]:
+        """Section name -> its dataclass, in file order."""
+        return {f.name: f.metadata["section"] for f in dataclasses.fields(PlannerConfig)}
+
+    def validate(self, where: str) -> None:
+        """Cross-field checks; raise :class:`ConfigError` naming ``where`` and ``section.field``."""
+        self.timing.validate(where)
+        dt, h = self.timing.integration_step_s, self.primitives.bicycle_dt_s
+        if not _is_multiple(h, dt):
+            raise ConfigError(f"{where}: field 'primitives.bicycle_dt_s' [s] must be a whole multiple of "
+                              f"'timing.integration_step_s' ({dt} s), got {h}")
+        if not _is_multiple(self.timing.primitive_duration_s, h):
+            raise ConfigError(f"{where}: field 'timing.primitive_duration_s' must be a whole multiple of "
+                              f"'primitives.bicycle_dt_s'")
+
+    def replace(self, **changes: Mapping[str, Any]) -> "PlannerConfig":
+        """A copy with some fields changed, by section: e.g.
+        ``cfg.replace(costs={"augmentations_enabled": False})``; the timing
+        checks of :meth:`validate` apply to the result."""
+        sections = self.sections()
+        unknown = sorted(set(changes) - set(sections))
+        if unknown:
+            raise ConfigError(f"PlannerConfig.replace: unknown section(s) {', '.join(unknown)}; "
+                              f"allowed: {', '.join(sections)}")
+        new = dataclasses.replace(self, **{name: dataclasses.replace(getattr(self, name), **dict(values))
+                                           for name, values in changes.items()})
+        new.validate("PlannerConfig.replace")
+        return new
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict ``{section: {field: value}}`` (lists for the
+        tuple fields), e.g. for summary.json."""
+        return {name: {k: (list(v) if isinstance(v, tuple) else v)
+                       for k, v in dataclasses.asdict(getattr(self, name)).items()}
+                for name in self.sections()}
+
+
+def _check_section(where: str, data: Any, schema: dict[str, Field], complete: bool) -> dict[str, Any]:
+    """Check the keys of one section of one file: unknown keys and bad values
+    are errors, and with ``complete`` so are missing keys. List fields become
+    tuples of floats."""
+    if data is None and not complete:
+        data = {}
+    if complete:
+        values = check_mapping(where, data, schema)
+    else:
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{where}: expected a mapping of key: value, got {data!r}")
+        unknown = sorted(set(data) - set(schema))
+        if unknown:
+            raise ConfigError(f"{where}: unknown field(s) {', '.join(map(str, unknown))}; "
+                              f"allowed fields: {', '.join(schema)}")
+        values = {k: check_value(where, k, v, schema[k]) for k, v in data.items()}
+    return {k: (_numbers(where, k, v, schema[k]) if schema[k].kind is list else v) for k, v in values.items()}
+
+
+def _resolve_base(path: Path, base: Any) -> Path:
+    """The file a ``base:`` entry of ``path`` names: a shipped config name
+    (``default``) or a path relative to ``path``'s folder."""
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(f"{path}: '{BASE_KEY}' must be a shipped config name or a path to a .yaml file, "
+                          f"got {base!r}")
+    if Path(base).suffix in (".yaml", ".yml") or "/" in base or "\\" in base:
+        target = path.parent / base
+        if not target.is_file():
+            raise ConfigError(f"{path}: {BASE_KEY} '{base}' not found ({target} is not a file)")
+        return target
+    target = CONFIG_DIR / f"{base}.yaml"
+    if not target.is_file():
+        shipped = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
+        raise ConfigError(f"{path}: {BASE_KEY} '{base}' is not a shipped planner config "
+                          f"(shipped: {shipped}; or give a path to a .yaml file relative to this file)")
+    return target
+
+
+def _load_sections(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, dict[str, Any]]:
+    """Checked values ``{section: {field: value}}`` of ``path`` over those of
+    its base chain (``chain``: the files that named it, for cycle errors)."""
+    here = path.resolve()
+    if here in chain:
+        loop = " -> ".join(str(p) for p in chain + (here,))
+        raise ConfigError(f"{path}: {BASE_KEY} cycle: {loop}")
+    data = dict(read_yaml_mapping(path))
+    has_base = BASE_KEY in data
+    base = data.pop(BASE_KEY, None)
+    sections = PlannerConfig.sections()
+    unknown = sorted(map(str, set(data) - set(sections)))
+    if unknown:
+        raise ConfigError(f"{path}: unknown section(s) {', '.join(unknown)}; allowed: "
+                          f"{BASE_KEY}, {', '.join(sections)}")
+    if not has_base:
+        missing = [name for name in sections if name not in data]
+        if missing:
+            raise ConfigError(f"{path}: missing section(s) {', '.join(missing)} (a file without "
+                              f"'{BASE_KEY}:' must give every section)")
+    own = {name: _check_section(f"{path} [{name}]", data[name], schema_of(cls), complete=not has_base)
+           for name, cls in sections.items() if name in data}
+    if not has_base:
+        return own
+    merged = _load_sections(_resolve_base(path, base), chain + (here,))
+    for name, values in own.items():
+        merged[name] = {**merged[name], **values}
+    return merged
 
 
 def load_planner_config(path: str | Path | None = None) -> PlannerConfig:
-    """Load a :class:`PlannerConfig` from YAML (default: the shipped default).
+    """Load a :class:`PlannerConfig` from YAML (default: the shipped default),
+    following its ``base:`` chain.
 
     Raises:
-        ConfigError: missing/unknown key, bad value, or inconsistent timing.
+        ConfigError: unknown section or key, missing key (in a file without
+            a base), bad value, inconsistent timing, or a base that is
+            missing or forms a cycle; the message names the file, the
+            section and the field.
     """
-    return load_dataclass(PlannerConfig, Path(path) if path is not None else DEFAULT_CONFIG_PATH)
+    path = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    values = _load_sections(path)
+    cfg = PlannerConfig(**{name: cls(**values[name]) for name, cls in PlannerConfig.sections().items()})
+    cfg.validate(str(path))
+    return cfg

@@ -125,9 +125,9 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         raise PlannerError(f"laps must be >= 1, got {laps}")
     executor = executor or PerfectActuation()
     S = StateIndex
-    dt = cfg.integration_step_s
-    n_rep = int(round(cfg.replan_period_s / dt))
-    n_plan = int(round(cfg.planning_time_s / dt))
+    dt = cfg.timing.integration_step_s
+    n_rep = int(round(cfg.timing.replan_period_s / dt))
+    n_plan = int(round(cfg.timing.planning_time_s / dt))
     goal_s = road.length_m * laps if road.closed else road.finish_s_m
     if max_time_s is None:
         max_time_s = 30.0 + goal_s / 3.0

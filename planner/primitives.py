@@ -143,35 +143,35 @@ class PrimitiveLibrary:
         self.limits = limits or longitudinal_limits(vehicle, surface)
         self.tyre = linear_tyre(vehicle, surface)
         cfg = config
-        self.Ts = cfg.primitive_duration_s
-        self.dt = cfg.integration_step_s
-        self.M = cfg.steps_per_primitive
-        self.check_stride = int(round(cfg.check_step_s / self.dt))
+        self.Ts = cfg.timing.primitive_duration_s
+        self.dt = cfg.timing.integration_step_s
+        self.M = cfg.timing.steps_per_primitive
+        self.check_stride = int(round(cfg.timing.check_step_s / self.dt))
         self.check_idx = np.arange(self.check_stride, self.M + 1, self.check_stride)
         # Input grid over the whole input box for the drivability check.
         # The grid always holds the zero input (holding speed on a straight).
-        du = np.union1d(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, cfg.feasibility_n_delta), [0.0])
-        dl = np.union1d(np.linspace(vehicle.lam_min, vehicle.lam_max, cfg.feasibility_n_lam),
+        du = np.union1d(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, cfg.primitives.feasibility_n_delta), [0.0])
+        dl = np.union1d(np.linspace(vehicle.lam_min, vehicle.lam_max, cfg.primitives.feasibility_n_lam),
                         [0.0] if vehicle.lam_min <= 0.0 <= vehicle.lam_max else [])
         self._input_grid = (du, dl)
-        self.dv_up_max = self.limits.accel_max_mps2 * cfg.accel_limit_scale * self.Ts
-        self.dv_down_max = self.limits.brake_max_mps2 * cfg.brake_limit_scale * self.Ts
+        self.dv_up_max = self.limits.accel_max_mps2 * cfg.primitives.accel_limit_scale * self.Ts
+        self.dv_down_max = self.limits.brake_max_mps2 * cfg.primitives.brake_limit_scale * self.Ts
         # Target pattern, in lattice steps.
-        rb = np.rint(_mirrored(cfg.esm_beta_offsets_rad) / cfg.lattice_beta_rad).astype(np.int64)
-        rr = np.rint(_mirrored(cfg.esm_r_offsets_radps) / cfg.lattice_r_radps).astype(np.int64)
+        rb = np.rint(_mirrored(cfg.primitives.esm_beta_offsets_rad) / cfg.primitives.lattice_beta_rad).astype(np.int64)
+        rr = np.rint(_mirrored(cfg.primitives.esm_r_offsets_radps) / cfg.primitives.lattice_r_radps).astype(np.int64)
         gb, gr = np.meshgrid(np.unique(rb), np.unique(rr), indexing="ij")
         self._pat_b, self._pat_r = gb.ravel(), gr.ravel()
-        self._speed_off = np.asarray(cfg.esm_speed_offsets_mps, dtype=float)
-        self._straight_frac = np.unique(np.asarray(cfg.straight_speed_fractions, dtype=float))
+        self._speed_off = np.asarray(cfg.primitives.esm_speed_offsets_mps, dtype=float)
+        self._straight_frac = np.unique(np.asarray(cfg.primitives.straight_speed_fractions, dtype=float))
         # Bicycle inputs over the ESM's linear region.
         self.bicycle_inputs: tuple[np.ndarray, np.ndarray] | None = None
-        if cfg.bicycle_enabled:
-            d_lo, d_hi, l_lo, l_hi = manifold.linear_region_inputs(cfg.bicycle_beta_lin_rad, cfg.bicycle_r_lin_radps)
-            dd = np.linspace(d_lo, d_hi, cfg.bicycle_n_delta) if cfg.bicycle_n_delta > 1 else np.array([0.5 * (d_lo + d_hi)])
-            ll = np.linspace(l_lo, l_hi, cfg.bicycle_n_lam) if cfg.bicycle_n_lam > 1 else np.array([0.5 * (l_lo + l_hi)])
+        if cfg.primitives.bicycle_enabled:
+            d_lo, d_hi, l_lo, l_hi = manifold.linear_region_inputs(cfg.primitives.bicycle_beta_lin_rad, cfg.primitives.bicycle_r_lin_radps)
+            dd = np.linspace(d_lo, d_hi, cfg.primitives.bicycle_n_delta) if cfg.primitives.bicycle_n_delta > 1 else np.array([0.5 * (d_lo + d_hi)])
+            ll = np.linspace(l_lo, l_hi, cfg.primitives.bicycle_n_lam) if cfg.primitives.bicycle_n_lam > 1 else np.array([0.5 * (l_lo + l_hi)])
             D, L = np.meshgrid(dd, ll, indexing="ij")
             self.bicycle_inputs = (D.ravel(), L.ravel())
-            sel = (np.abs(manifold.beta_rad) < cfg.bicycle_beta_lin_rad) & (np.abs(manifold.yaw_rate_radps) < cfg.bicycle_r_lin_radps)
+            sel = (np.abs(manifold.beta_rad) < cfg.primitives.bicycle_beta_lin_rad) & (np.abs(manifold.yaw_rate_radps) < cfg.primitives.bicycle_r_lin_radps)
             #: Largest lateral acceleration |v r| [m/s^2] of the ESM's linear-region equilibria.
             self.bicycle_a_lat_max = float(np.max(np.abs(manifold.v_mps[sel] * manifold.yaw_rate_radps[sel])))
         # Rear slip -> acceleration on the straight (full model), inverted.
@@ -198,12 +198,12 @@ class PrimitiveLibrary:
         v0 = k.v_mps
         fam, V, B, R, D1, LS, L1 = [], [], [], [], [], [], []
         # ESM: lattice around the nearest lattice point of the start.
-        ib0 = int(np.rint(k.beta_rad / cfg.lattice_beta_rad))
-        ir0 = int(np.rint(k.r_radps / cfg.lattice_r_radps))
+        ib0 = int(np.rint(k.beta_rad / cfg.primitives.lattice_beta_rad))
+        ir0 = int(np.rint(k.r_radps / cfg.primitives.lattice_r_radps))
         ib = ib0 + self._pat_b
         ir = ir0 + self._pat_r
-        beta1 = ib * cfg.lattice_beta_rad
-        r1 = ir * cfg.lattice_r_radps
+        beta1 = ib * cfg.primitives.lattice_beta_rad
+        r1 = ir * cfg.primitives.lattice_r_radps
         keep = (beta1 * r1 < 0.0)
         beta1, r1 = beta1[keep], r1[keep]
         v_esm, d_esm, l_esm, valid = self.maps.lookup(beta1, r1)
@@ -222,9 +222,9 @@ class PrimitiveLibrary:
         # Straight family: from any start within the configured reach of the
         # origin (the drivability check decides whether the car can really
         # straighten out within one primitive).
-        if (abs(k.beta_rad) <= cfg.straight_reach_beta_rad + 1e-12
-                and abs(k.r_radps) <= cfg.straight_reach_r_radps + 1e-12):
-            q = cfg.lattice_v_mps
+        if (abs(k.beta_rad) <= cfg.primitives.straight_reach_beta_rad + 1e-12
+                and abs(k.r_radps) <= cfg.primitives.straight_reach_r_radps + 1e-12):
+            q = cfg.primitives.lattice_v_mps
             frac = self._straight_frac
             raw = v0 + np.where(frac > 0, frac * self.dv_up_max, frac * self.dv_down_max)
             idx = np.where(frac > 0, np.floor(raw / q + 1e-9), np.where(frac < 0, np.ceil(raw / q - 1e-9), np.rint(raw / q)))
@@ -249,15 +249,15 @@ class PrimitiveLibrary:
         C = V.shape[0]
         if C == 0:
             return np.zeros(0, dtype=bool)
-        tol2 = cfg.feasibility_tol_mps2 ** 2
+        tol2 = cfg.primitives.feasibility_tol_mps2 ** 2
         # The tyres cannot accelerate the car harder than D g (|MF| <= D), so a
         # need beyond that plus the tolerance fails without the model; each
         # later check point is evaluated only on the children still standing.
         # Both only skip work: the answer is the same as checking everything.
-        cap2 = (self.surface.D * self.vehicle.gravity_mps2 + cfg.feasibility_tol_mps2) ** 2
+        cap2 = (self.surface.D * self.vehicle.gravity_mps2 + cfg.primitives.feasibility_tol_mps2) ** 2
         ok = np.ones(C, dtype=bool)
         du, dl = self._input_grid
-        for frac in cfg.feasibility_check_fractions:
+        for frac in cfg.primitives.feasibility_check_fractions:
             j = int(np.rint(frac * self.M))
             idx = np.flatnonzero(ok)
             v, b, r = V[idx, j], B[idx, j], R[idx, j]
@@ -282,12 +282,12 @@ class PrimitiveLibrary:
     def _bicycle(self, k: StartKey):
         """Bicycle family: (delta, lam, V, B, R) with V, B, R of shape (C, M+1)."""
         cfg = self.config
-        if (self.bicycle_inputs is None or abs(k.beta_rad) >= cfg.bicycle_beta_lin_rad
-                or abs(k.r_radps) >= cfg.bicycle_r_lin_radps):
+        if (self.bicycle_inputs is None or abs(k.beta_rad) >= cfg.primitives.bicycle_beta_lin_rad
+                or abs(k.r_radps) >= cfg.primitives.bicycle_r_lin_radps):
             return None
         delta, lam = self.bicycle_inputs
         n = len(delta)
-        h = cfg.bicycle_dt_s
+        h = cfg.primitives.bicycle_dt_s
         nb = int(round(self.Ts / h))
         v = np.full(n, k.v_mps); b = np.full(n, k.beta_rad); r = np.full(n, k.r_radps)
         Vb, Bb, Rb = [v], [b], [r]
@@ -314,7 +314,7 @@ class PrimitiveLibrary:
         # the largest of the ESM's equilibria in that region.
         a_lat = np.max(np.abs(Vb * Rb), axis=1)
         ok = ((v >= vmin) & (v <= self.vehicle.v_max_mps) & np.all(np.isfinite(Vb), axis=1)
-              & (np.abs(b) < cfg.bicycle_beta_lin_rad) & (np.abs(r) < cfg.bicycle_r_lin_radps)
+              & (np.abs(b) < cfg.primitives.bicycle_beta_lin_rad) & (np.abs(r) < cfg.primitives.bicycle_r_lin_radps)
               & (a_lat <= self.bicycle_a_lat_max))
         return delta[ok], lam[ok], interp(Vb)[ok], interp(Bb)[ok], interp(Rb)[ok]
 
@@ -356,8 +356,8 @@ class PrimitiveLibrary:
         X[:, 1:] = np.cumsum((vx[:, 1:] + vx[:, :-1]) * half_dt, axis=1)
         Y[:, 1:] = np.cumsum((vy[:, 1:] + vy[:, :-1]) * half_dt, axis=1)
         dv, db, dr = V[:, -1] - k.v_mps, B[:, -1] - k.beta_rad, R[:, -1] - k.r_radps
-        change = cfg.w_dv_m_per_mps2 * dv ** 2 + cfg.w_dbeta_m_per_rad2 * db ** 2 + cfg.w_dr_m_per_radps2 * dr ** 2
-        if not cfg.augmentations_enabled:
+        change = cfg.costs.w_dv_m_per_mps2 * dv ** 2 + cfg.costs.w_dbeta_m_per_rad2 * db ** 2 + cfg.costs.w_dr_m_per_radps2 * dr ** 2
+        if not cfg.costs.augmentations_enabled:
             change = np.zeros_like(change)
         ci = self.check_idx
         batch = PrimitiveBatch(

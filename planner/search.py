@@ -220,21 +220,21 @@ class Planner:
         self.config = config
         self.limits = longitudinal_limits(vehicle, surface)
         self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits)
-        self.raster = RoadRaster(road, config.raster_cell_m)
+        self.raster = RoadRaster(road, config.road.raster_cell_m)
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
-                                             config.primitive_duration_s)
+                                             config.timing.primitive_duration_s)
         self.envelope_bound = None
-        if config.heuristic_envelope:
+        if config.costs.heuristic_envelope:
             self.envelope_bound = EnvelopeBound(
                 road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
-                vehicle.width_m, config.primitive_duration_s, config.horizon_primitives,
-                window_m=config.envelope_window_m, width_share=config.envelope_width_share,
-                beta_max_rad=config.envelope_beta_max_rad)
+                vehicle.width_m, config.timing.primitive_duration_s, config.timing.horizon_primitives,
+                window_m=config.costs.envelope_window_m, width_share=config.costs.envelope_width_share,
+                beta_max_rad=config.costs.envelope_beta_max_rad)
         half_l, half_w = 0.5 * vehicle.length_m, 0.5 * vehicle.width_m
         self._corner_a = np.array([half_l, half_l, -half_l, -half_l])
         self._corner_b = np.array([half_w, -half_w, -half_w, half_w])
         #: Largest steady lateral acceleration of the ESM [m/s^2], times the config share.
-        self.lateral_accel_mps2 = config.lateral_accel_share * float(
+        self.lateral_accel_mps2 = config.costs.lateral_accel_share * float(
             np.max(manifold.v_mps * np.abs(manifold.yaw_rate_radps)))
 
     # ----------------------------------------------------------------- utils
@@ -244,11 +244,11 @@ class Planner:
         over the remaining horizon by the bound (admissible with the top-speed
         bound, which ``plain`` forces)."""
         cfg = self.config
-        k_rem = cfg.horizon_primitives - int(depth)
+        k_rem = cfg.timing.horizon_primitives - int(depth)
         bound = self.top_speed_bound if (plain or self.envelope_bound is None) else self.envelope_bound
-        h = self.vehicle.v_max_mps * k_rem * cfg.primitive_duration_s - bound.distance(s_m, v_mps, k_rem)
-        if bound is self.envelope_bound and cfg.w_overspeed_m_per_mps > 0.0:
-            h = h + cfg.w_overspeed_m_per_mps * bound.overspeed_mps(s_m, v_mps)
+        h = self.vehicle.v_max_mps * k_rem * cfg.timing.primitive_duration_s - bound.distance(s_m, v_mps, k_rem)
+        if bound is self.envelope_bound and cfg.costs.w_overspeed_m_per_mps > 0.0:
+            h = h + cfg.costs.w_overspeed_m_per_mps * bound.overspeed_mps(s_m, v_mps)
         return h
 
     def terminal_cost_m(self, s_m: np.ndarray, psi_rad: np.ndarray, v_mps: np.ndarray,
@@ -271,21 +271,21 @@ class Planner:
         v = np.asarray(v_mps, dtype=float)
         beta = np.asarray(beta_rad, dtype=float)
         cost = np.zeros(np.broadcast(s, v, beta).shape)
-        w_b, w_r, w_c = cfg.w_term_beta_m_per_rad2, cfg.w_term_r_m_per_radps2, cfg.w_term_course_m_per_rad2
-        w_v = cfg.w_term_overspeed_m_per_mps2 if self.envelope_bound is not None else 0.0
+        w_b, w_r, w_c = cfg.terminal.w_term_beta_m_per_rad2, cfg.terminal.w_term_r_m_per_radps2, cfg.terminal.w_term_course_m_per_rad2
+        w_v = cfg.terminal.w_term_overspeed_m_per_mps2 if self.envelope_bound is not None else 0.0
         if w_v > 0.0:
-            share = cfg.terminal_envelope_share
+            share = cfg.terminal.terminal_envelope_share
             over = share * self.envelope_bound.overspeed_mps(s, v / share)
             cost = cost + w_v * over * over
         if w_b == 0.0 and w_r == 0.0 and w_c == 0.0:
             return cost
         road = self.road
         frac = np.linspace(0.0, 1.0, 5)
-        sa = s[..., None] + (v * cfg.terminal_lookahead_s)[..., None] * frac
+        sa = s[..., None] + (v * cfg.terminal.terminal_lookahead_s)[..., None] * frac
         k_ahead = np.mean(road.kappa(road.wrap_s(sa) if road.closed else sa), axis=-1)
         if w_b > 0.0:
-            sgn = np.where(np.abs(k_ahead) < cfg.terminal_kappa_straight_1pm, 0.0, np.sign(k_ahead))
-            b = np.where(sgn * beta < 0.0, np.maximum(0.0, np.abs(beta) - cfg.terminal_beta_free_rad),
+            sgn = np.where(np.abs(k_ahead) < cfg.terminal.terminal_kappa_straight_1pm, 0.0, np.sign(k_ahead))
+            b = np.where(sgn * beta < 0.0, np.maximum(0.0, np.abs(beta) - cfg.terminal.terminal_beta_free_rad),
                          np.abs(beta))
             cost = cost + w_b * b * b
         if w_r > 0.0:
@@ -306,7 +306,7 @@ class Planner:
             return False
         x0, y0, psi0, s0 = pose
         Xc, Yc, _, e_min = self._place(batch, x0, y0, psi0)
-        ok = e_min >= self.config.road_margin_m
+        ok = e_min >= self.config.road.road_margin_m
         if not np.any(ok) or prune_env is None:
             return bool(np.any(ok))
         rows = np.flatnonzero(ok)
@@ -383,23 +383,23 @@ class Planner:
         t_start = time.perf_counter()
         lib = self.library
         hits0, miss0 = lib.cache_hits, lib.cache_misses
-        aug = cfg.augmentations_enabled
+        aug = cfg.costs.augmentations_enabled
         plain = not aug
-        w_h = cfg.heuristic_weight if aug else 1.0
-        w_edge = cfg.w_edge_m if aug else 0.0
-        w_sib = cfg.w_siblings_m if aug else 0.0
-        band = cfg.edge_band_m
-        margin = cfg.road_margin_m
-        k_hor = cfg.horizon_primitives
-        Ts = cfg.primitive_duration_s
+        w_h = cfg.costs.heuristic_weight if aug else 1.0
+        w_edge = cfg.costs.w_edge_m if aug else 0.0
+        w_sib = cfg.costs.w_siblings_m if aug else 0.0
+        band = cfg.costs.edge_band_m
+        margin = cfg.road.road_margin_m
+        k_hor = cfg.timing.horizon_primitives
+        Ts = cfg.timing.primitive_duration_s
         vmax = self.vehicle.v_max_mps
         loss_per_prim = vmax * Ts
         raster = self.raster
-        prune_env = self.envelope_bound if (aug and cfg.prune_overspeed) else None
-        prune_lat = aug and cfg.prune_lateral
-        use_term = aug and (cfg.w_term_beta_m_per_rad2 > 0.0 or cfg.w_term_r_m_per_radps2 > 0.0
-                            or cfg.w_term_course_m_per_rad2 > 0.0 or cfg.w_term_overspeed_m_per_mps2 > 0.0)
-        term_all = cfg.terminal_every_depth
+        prune_env = self.envelope_bound if (aug and cfg.costs.prune_overspeed) else None
+        prune_lat = aug and cfg.costs.prune_lateral
+        use_term = aug and (cfg.terminal.w_term_beta_m_per_rad2 > 0.0 or cfg.terminal.w_term_r_m_per_radps2 > 0.0
+                            or cfg.terminal.w_term_course_m_per_rad2 > 0.0 or cfg.terminal.w_term_overspeed_m_per_mps2 > 0.0)
+        term_all = cfg.terminal.terminal_every_depth
 
         s_root, d_root, _ = raster.frenet(np.array([state.x_m]), np.array([state.y_m]))
         s_root = float(s_root[0])
@@ -407,8 +407,8 @@ class Planner:
             s_root = float(self._unwrap(np.array(s_root), s_ref_m))
         elif self.road.closed:
             s_root = float(np.mod(s_root, self.road.length_m))
-        inv = np.array([1.0 / cfg.cell_s_m, 1.0 / cfg.cell_d_m, 1.0 / cfg.cell_psi_rad,
-                        1.0 / cfg.cell_v_mps, 1.0 / cfg.cell_beta_rad, 1.0 / cfg.cell_r_radps])
+        inv = np.array([1.0 / cfg.grid.cell_s_m, 1.0 / cfg.grid.cell_d_m, 1.0 / cfg.grid.cell_psi_rad,
+                        1.0 / cfg.grid.cell_v_mps, 1.0 / cfg.grid.cell_beta_rad, 1.0 / cfg.grid.cell_r_radps])
 
         # Node storage (struct of lists, index = node id).
         N_parent = [-1]; N_depth = [0]; N_key = [None]; N_row = [-1]
@@ -426,10 +426,10 @@ class Planner:
         expanded = generated = evaluated = 0
         stop = "open_empty"
         goal_id = None
-        goal_look = aug and cfg.goal_lookahead
+        goal_look = aug and cfg.terminal.goal_lookahead
         dead_ends = 0
         while len(open_list):
-            if expanded >= cfg.max_expansions:
+            if expanded >= cfg.timing.max_expansions:
                 stop = "budget"
                 break
             cell, nid, _ = open_list.pop()
@@ -553,7 +553,7 @@ class Planner:
         """States, inputs and Frenet coordinates along a chain of nodes."""
         cfg = self.config
         S, U = StateIndex, InputIndex
-        M = cfg.steps_per_primitive
+        M = cfg.timing.steps_per_primitive
         n = len(chain) * M + 1
         states = np.empty((n, len(S)))
         inputs = np.empty((n, len(U)))
@@ -580,7 +580,7 @@ class Planner:
             states[(j + 1) * M, S.X], states[(j + 1) * M, S.Y], states[(j + 1) * M, S.PSI] = N_pose[nid][:3]
             node_states[j + 1] = states[(j + 1) * M]
             families[j] = self.library.batch(N_key[nid]).family[N_row[nid]]
-        t = t0_s + np.arange(n) * cfg.integration_step_s
+        t = t0_s + np.arange(n) * cfg.timing.integration_step_s
         s_approx, _, _ = self.raster.frenet(states[:, S.X], states[:, S.Y])
         s_approx = self._unwrap(s_approx, s_root)
         s_ex, d_ex = self.road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=self.road.wrap_s(s_approx))

@@ -1,88 +1,16 @@
-# Default settings with the terminal-viability terms on (planner.config.PlannerConfig):
-# the best setting found on uturn / mixed_circuit / sbmp_circuit; differs from
-# default.yaml in the w_term_* weights, terminal_lookahead_s and max_expansions.
+# The default settings with the terminal-viability terms on: the best setting
+# found on uturn / mixed_circuit / sbmp_circuit. Only what differs from
+# default.yaml: the w_term_* weights, terminal_envelope_share,
+# terminal_lookahead_s and a larger node budget.
+base: default
 
-# --- time discretisation --------------------------------------------------
-primitive_duration_s: 0.8    # [s] Ts, duration of one motion primitive (paper: 0.8)
-horizon_primitives: 8        # [-] k_hor, primitives in the horizon (paper: 8 -> 6.4 s)
-integration_step_s: 0.02     # [s] integration step of the primitives and of the output reference
-check_step_s: 0.1            # [s] sub-step at which the footprint is checked during the search
-replan_period_s: 0.8         # [s] T_rep, time between replanning cycles (paper: 0.8)
-planning_time_s: 0.8         # [s] T_plan, plan from the state predicted this far ahead (<= T_rep)
-max_expansions: 1200          # [-] N_timeout, node budget (closed nodes) per search (paper: 600)
+timing:
+  max_expansions: 1200           # [-] N_timeout (default 600)
 
-# --- hybrid A* grid cells -------------------------------------------------
-cell_s_m: 3.0                # [m] along the road
-cell_d_m: 1.5                # [m] across the road
-cell_psi_rad: 0.25           # [rad] yaw angle
-cell_v_mps: 1.5              # [m/s] speed
-cell_beta_rad: 0.15          # [rad] side-slip angle
-cell_r_radps: 0.15           # [rad/s] yaw rate
-
-# --- ESM primitives -------------------------------------------------------
-# Targets: (beta0 + db, r0 + dr) for every pair of the mirrored offsets below
-# (the paper: 11 x 9 within +/-0.4 rad/s and +/-0.3 rad, denser near 0),
-# snapped to the lattice; v from the ESM map plus the speed offsets.
-esm_r_offsets_radps: [0.0, 0.02, 0.05, 0.1, 0.15, 0.22, 0.3, 0.4, 0.5]  # [rad/s], mirrored -> 17 values
-esm_beta_offsets_rad: [0.0, 0.04, 0.1, 0.18, 0.28, 0.4]  # [rad], mirrored -> 11 values
-esm_speed_offsets_mps: [-0.75, 0.0, 0.75]  # [m/s] speed offsets of each target around its ESM speed (0 = on the ESM)
-lattice_beta_rad: 0.01       # [rad] lattice of target side-slip angles
-lattice_r_radps: 0.01        # [rad/s] lattice of target yaw rates
-lattice_v_mps: 0.05          # [m/s] lattice of straight-driving target speeds
-accel_limit_scale: 1.0       # [-] share of the traction limit (esm.limits) a primitive may use
-brake_limit_scale: 1.0       # [-] share of the braking limit (esm.limits) a primitive may use
-# Straight family (beta = r = 0, any speed): speed changes as fractions of
-# the braking (negative) / traction (positive) limit over one primitive.
-straight_reach_beta_rad: 0.4     # [rad] offer straight targets from |beta| up to this
-straight_reach_r_radps: 0.5      # [rad/s] ... and |r| up to this
-straight_speed_fractions: [-1.0, -0.5, 0.0, 0.5, 1.0]   # [-]
-
-# --- bicycle-model primitives (linear tyres, paper eq. 8) -----------------
-bicycle_enabled: true        # also expand bicycle primitives near straight driving
-bicycle_beta_lin_rad: 0.1    # [rad] beta_lin, |beta| bound of the linear region
-bicycle_r_lin_radps: 0.4     # [rad/s] r_lin, |r| bound of the linear region
-bicycle_n_delta: 5           # [-] steering values over the ESM's linear-region range
-bicycle_n_lam: 5             # [-] rear-slip values over the ESM's linear-region range
-bicycle_dt_s: 0.1            # [s] RK4 step of the bicycle model
-
-# --- cost (metres of progress lost) and heuristic -------------------------
-heuristic_weight: 1.5        # [-] >= 1; 1 = admissible A*, larger = greedier
-augmentations_enabled: true  # false = plain search: the terms below off, weight 1, top-speed bound
-heuristic_envelope: true     # bound progress by an ESM corner-speed envelope (else accelerate to v_max)
-envelope_window_m: 20.0      # [m] window of the curvature average of the envelope
-envelope_width_share: 1.0    # [-] share of the usable width (road - car) added to the corner radius
-# Drivability of every primitive against the full model: at these fractions of
-# the primitive, the mean acceleration it needs (along and across the path)
-# must be within the tolerance of one the model produces with some input of
-# the grid over the whole input box.
-feasibility_tol_mps2: 0.4         # [m/s^2] largest gap to the nearest acceleration of the input grid
-feasibility_n_delta: 13             # [-]
-feasibility_n_lam: 11               # [-]
-feasibility_check_fractions: [0.25, 0.75]
-envelope_beta_max_rad: 1.0   # [rad] corner speeds of the envelope from equilibria with |beta| up to this
-prune_lateral: false         # drop children that cannot turn away from the nearer edge in time (off: it cost more than it saved in our runs)
-lateral_accel_share: 1.0     # [-] share of the ESM's largest steady lateral acceleration for that check
-prune_overspeed: true        # drop children above the braking envelope (needs heuristic_envelope)
-w_overspeed_m_per_mps: 10.0  # [m/(m/s)] per m/s above the braking envelope at the node (0 = off)
-w_dv_m_per_mps2: 0.0         # [m/(m/s)^2] per squared speed change of a primitive (0 = off)
-w_dbeta_m_per_rad2: 0.0      # [m/rad^2] per squared side-slip change (0 = off)
-w_dr_m_per_radps2: 0.0       # [m/(rad/s)^2] per squared yaw-rate change (0 = off)
-w_edge_m: 0.0                # [m] at the road edge, quadratic to 0 at edge_band_m (0 = off)
-edge_band_m: 1.0             # [m] band inside the edges where the edge cost applies
-w_siblings_m: 0.0            # [m] times the share of infeasible siblings (0 = off)
-# Terminal viability at the horizon: the search ends at a fast node, which
-# must still be able to take the road that follows.
-w_term_beta_m_per_rad2: 100.0    # [m/rad^2] per squared side-slip the road ahead does not call for (0 = off)
-w_term_r_m_per_radps2: 200.0     # [m/(rad/s)^2] per squared gap of r to v * kappa ahead (0 = off)
-w_term_course_m_per_rad2: 200.0  # [m/rad^2] per squared course error against the road (0 = off)
-w_term_overspeed_m_per_mps2: 20.0  # [m/(m/s)^2] per squared m/s above the share below of the braking envelope (0 = off)
-terminal_envelope_share: 0.7   # [-] share of the braking envelope the horizon node should keep below
-terminal_lookahead_s: 1.5      # [s] mean curvature ahead over [s, s + v T]
-terminal_beta_free_rad: 0.3    # [rad] side-slip drifting with the curve ahead left free
-terminal_kappa_straight_1pm: 0.005  # [1/m] |kappa ahead| below this counts as straight
-terminal_every_depth: false    # also in the heuristic before the horizon
-goal_lookahead: false          # a horizon node is the goal only if one of its children stays on the road
-
-# --- road -------------------------------------------------------------------
-road_margin_m: 0.05          # [m] footprint corners stay this far inside the edges while searching
-raster_cell_m: 0.5           # [m] cell of the road raster used by the search
+terminal:
+  w_term_beta_m_per_rad2: 100.0    # [m/rad^2]
+  w_term_r_m_per_radps2: 200.0     # [m/(rad/s)^2]
+  w_term_course_m_per_rad2: 200.0  # [m/rad^2]
+  w_term_overspeed_m_per_mps2: 20.0  # [m/(m/s)^2]
+  terminal_envelope_share: 0.7     # [-]
+  terminal_lookahead_s: 1.5        # [s]

@@ -64,7 +64,7 @@ def test_kept_children_of_a_drifting_start_respect_the_friction_circle(lib, mani
     a_long = (b.v_mps - k.v_mps) / Ts
     a_lat = 0.5 * (b.v_mps + k.v_mps) * (0.5 * (b.r_radps + k.r_radps) + (b.beta_rad - k.beta_rad) / Ts)
     esm_rows = b.family == 0
-    limit = gravel.D * vehicle.gravity_mps2 + lib.config.feasibility_tol_mps2 + 0.5
+    limit = gravel.D * vehicle.gravity_mps2 + lib.config.primitives.feasibility_tol_mps2 + 0.5
     assert np.all(np.hypot(a_long, a_lat)[esm_rows] <= limit)
 
 
@@ -89,7 +89,7 @@ class ShortPlanner:
         k, self.calls = self.calls, self.calls + 1
         p = self.inner.plan(state, t0_s, s_ref_m, keep_tree)
         if k == self.cycle and p.depth > 1:
-            n = self.inner.config.steps_per_primitive + 1
+            n = self.inner.config.timing.steps_per_primitive + 1
             p = dataclasses.replace(p, t_s=p.t_s[:n], states=p.states[:n], inputs=p.inputs[:n], s_m=p.s_m[:n],
                                     d_m=p.d_m[:n], node_states=p.node_states[:2], families=p.families[:1])
         return p

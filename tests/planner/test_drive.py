@@ -48,7 +48,7 @@ def test_drive_survives_a_cycle_without_plan(planner):
     assert res.finish_time_s is not None and 9.0 < res.finish_time_s < 16.0
     assert len(res.plan_time_ms) == res.replans
     t = res.trajectory.t_s
-    assert np.allclose(np.diff(t), planner.config.integration_step_s)
+    assert np.allclose(np.diff(t), planner.config.timing.integration_step_s)
 
 
 def test_drive_stops_cleanly_when_nothing_is_left(planner):
@@ -76,19 +76,110 @@ def test_config_rejects_negative_horizon(tmp_path):
 
 def test_config_rejects_unknown_and_missing_keys(tmp_path):
     text = DEFAULT_CONFIG_PATH.read_text()
-    with pytest.raises(ConfigError, match="horizon_primitivs"):
-        load_planner_config(_write(tmp_path, text + "\nhorizon_primitivs: 3\n"))
-    missing = "\n".join(line for line in text.splitlines() if not line.startswith("max_expansions"))
-    with pytest.raises(ConfigError, match="max_expansions"):
+    typo = text.replace("  max_expansions: 600", "  max_expansions: 600\n  horizon_primitivs: 3")
+    with pytest.raises(ConfigError, match=r"\[timing\].*horizon_primitivs.*allowed fields: primitive_duration_s"):
+        load_planner_config(_write(tmp_path, typo))
+    with pytest.raises(ConfigError, match="unknown section.*timming"):
+        load_planner_config(_write(tmp_path, text + "\ntimming: {max_expansions: 3}\n"))
+    missing = "\n".join(line for line in text.splitlines() if not line.strip().startswith("max_expansions"))
+    with pytest.raises(ConfigError, match=r"\[timing\]: missing field 'max_expansions'"):
         load_planner_config(_write(tmp_path, missing))
-    with pytest.raises(ConfigError, match="esm_r_offsets_radps"):
+    no_grid = text[:text.index("\ngrid:")] + text[text.index("\nprimitives:"):]
+    with pytest.raises(ConfigError, match="missing section.*grid"):
+        load_planner_config(_write(tmp_path, no_grid))
+    with pytest.raises(ConfigError, match=r"\[primitives\]: field 'esm_r_offsets_radps'"):
         load_planner_config(_write(tmp_path, text.replace("esm_r_offsets_radps: [0.0,", "esm_r_offsets_radps: [x,")))
+
+
+def test_config_cross_field_error_names_section_and_field(tmp_path):
+    text = DEFAULT_CONFIG_PATH.read_text().replace("check_step_s: 0.1 ", "check_step_s: 0.06")
+    with pytest.raises(ConfigError, match="planner.yaml: field 'timing.primitive_duration_s'.*'timing.check_step_s'"):
+        load_planner_config(_write(tmp_path, text))
+    text = DEFAULT_CONFIG_PATH.read_text().replace("bicycle_dt_s: 0.1 ", "bicycle_dt_s: 0.05")
+    with pytest.raises(ConfigError, match="field 'primitives.bicycle_dt_s'"):
+        load_planner_config(_write(tmp_path, text))
 
 
 def test_default_config_loads():
     cfg = load_planner_config()
-    assert cfg.horizon_primitives == 8 and cfg.primitive_duration_s == pytest.approx(0.8)
-    assert cfg.steps_per_primitive == 40
+    assert cfg.timing.horizon_primitives == 8 and cfg.timing.primitive_duration_s == pytest.approx(0.8)
+    assert cfg.timing.steps_per_primitive == 40
+    assert cfg.primitives.esm_speed_offsets_mps == (-0.75, 0.0, 0.75)       # lists load as tuples
+    d = cfg.to_dict()
+    assert list(d) == ["timing", "grid", "primitives", "costs", "terminal", "road"]
+    assert d["primitives"]["feasibility_check_fractions"] == [0.25, 0.75]
+
+
+def _sections_except(a, b, changed):
+    """Every (section, field) where ``a`` and ``b`` differ, beyond ``changed``."""
+    da, db = a.to_dict(), b.to_dict()
+    return {(s, k) for s in da for k in da[s] if da[s][k] != db[s][k]} - set(changed)
+
+
+def test_variant_with_base_equals_default_but_for_its_overrides(tmp_path):
+    p = _write(tmp_path, "base: default\ntiming: {max_expansions: 50}\n"
+                         "primitives:\n  esm_speed_offsets_mps: [0.0]\nroad: {}\n")
+    cfg, default = load_planner_config(p), load_planner_config()
+    assert cfg.timing.max_expansions == 50 and cfg.primitives.esm_speed_offsets_mps == (0.0,)
+    assert not _sections_except(cfg, default, {("timing", "max_expansions"), ("primitives", "esm_speed_offsets_mps")})
+    # A base given as a path relative to the variant, itself with a base.
+    (tmp_path / "sub").mkdir()
+    q = tmp_path / "sub" / "more.yaml"
+    q.write_text("base: ../planner.yaml\ncosts: {w_edge_m: 2.5}\n")
+    more = load_planner_config(q)
+    assert more.costs.w_edge_m == 2.5 and more.timing.max_expansions == 50
+    assert not _sections_except(more, cfg, {("costs", "w_edge_m")})
+
+
+def test_shipped_terminal_viability_is_default_plus_seven_values():
+    tv = load_planner_config(DEFAULT_CONFIG_PATH.parent / "terminal_viability.yaml")
+    changed = {("timing", "max_expansions")} | {("terminal", k) for k in (
+        "w_term_beta_m_per_rad2", "w_term_r_m_per_radps2", "w_term_course_m_per_rad2",
+        "w_term_overspeed_m_per_mps2", "terminal_envelope_share", "terminal_lookahead_s")}
+    assert _sections_except(tv, load_planner_config(), set()) == changed
+
+
+@pytest.mark.parametrize("body, match", [
+    ("grd: {cell_s_m: 1.0}", r"variant.yaml: unknown section\(s\) grd; allowed: base, timing, grid"),
+    ("grid: {cell_s: 1.0}", r"variant.yaml \[grid\]: unknown field\(s\) cell_s; allowed fields: cell_s_m"),
+    ("grid: {cell_s_m: wide}", r"variant.yaml \[grid\]: field 'cell_s_m' \[m\] must be a number"),
+    ("costs: {prune_lateral: 1}", r"variant.yaml \[costs\]: field 'prune_lateral' must be true or false"),
+    ("primitives: {straight_speed_fractions: [2.0]}",
+     r"variant.yaml \[primitives\]: field 'straight_speed_fractions' values must lie in \[-1.0, 1.0\]"),
+    ("grid: [1, 2]", r"variant.yaml \[grid\]: expected a mapping"),
+    ("timing: {check_step_s: 0.06}", r"variant.yaml: field 'timing.primitive_duration_s'"),
+])
+def test_variant_errors_name_file_section_and_field(tmp_path, body, match):
+    p = tmp_path / "variant.yaml"
+    p.write_text(f"base: default\n{body}\n")
+    with pytest.raises(ConfigError, match=match):
+        load_planner_config(p)
+
+
+def test_base_cycles_and_missing_bases_are_clear_errors(tmp_path):
+    own = _write(tmp_path, "base: planner.yaml\n")
+    with pytest.raises(ConfigError, match="base cycle: .*planner.yaml -> .*planner.yaml"):
+        load_planner_config(own)
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\ngrid: {cell_s_m: 2.0}\n")
+    with pytest.raises(ConfigError, match="base cycle: .*a.yaml -> .*b.yaml -> .*a.yaml"):
+        load_planner_config(tmp_path / "a.yaml")
+    with pytest.raises(ConfigError, match="base 'defualt' is not a shipped planner config.*shipped: default"):
+        load_planner_config(_write(tmp_path, "base: defualt\n"))
+    with pytest.raises(ConfigError, match="base 'nowhere.yaml' not found"):
+        load_planner_config(_write(tmp_path, "base: nowhere.yaml\n"))
+    with pytest.raises(ConfigError, match="'base' must be a shipped config name or a path"):
+        load_planner_config(_write(tmp_path, "base: [default]\n"))
+
+
+def test_replace_changes_one_section_and_checks_timing():
+    cfg = load_planner_config()
+    plain = cfg.replace(costs={"augmentations_enabled": False})
+    assert not plain.costs.augmentations_enabled and plain.timing == cfg.timing
+    with pytest.raises(ConfigError, match="unknown section"):
+        cfg.replace(cost={"w_edge_m": 1.0})
+    with pytest.raises(ConfigError, match="timing.planning_time_s"):
+        cfg.replace(timing={"planning_time_s": 1.6})
 
 
 def test_cli_bad_input_exits_2_without_files(tmp_path):

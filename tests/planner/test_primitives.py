@@ -50,7 +50,7 @@ def test_esm_targets_are_on_the_manifold(lib):
     assert np.all(b.beta_rad[esm] * b.r_radps[esm] < 0)
     v, d, lam, valid = lib.maps.lookup(b.beta_rad[esm], b.r_radps[esm])
     assert np.all(valid)
-    offsets = np.asarray(lib.config.esm_speed_offsets_mps)
+    offsets = np.asarray(lib.config.primitives.esm_speed_offsets_mps)
     dv = b.v_mps[esm] - v                     # the ESM speed plus one of the configured offsets
     assert np.all(np.min(np.abs(dv[:, None] - offsets[None, :]), axis=1) < 1e-9)
     assert np.allclose(b.delta_rad[esm], d) and np.allclose(b.lam[esm], lam)
@@ -63,8 +63,8 @@ def test_bicycle_children_near_straight_driving(lib):
     b = lib.batch(StartKey(10.0, 0.0, 0.0, 0.0, 0.0))
     bk = b.family == Family.BICYCLE
     assert np.any(bk)
-    assert np.all(np.abs(b.beta_rad[bk]) < lib.config.bicycle_beta_lin_rad)
-    assert np.all(np.abs(b.r_radps[bk]) < lib.config.bicycle_r_lin_radps)
+    assert np.all(np.abs(b.beta_rad[bk]) < lib.config.primitives.bicycle_beta_lin_rad)
+    assert np.all(np.abs(b.r_radps[bk]) < lib.config.primitives.bicycle_r_lin_radps)
     d_lo, d_hi = lib.bicycle_inputs[0].min(), lib.bicycle_inputs[0].max()
     assert np.all((b.delta_rad[bk] >= d_lo) & (b.delta_rad[bk] <= d_hi))
     # Left steering turns left.

@@ -1,5 +1,4 @@
 """Known-answer tests of the hybrid A* search (no timings)."""
-import dataclasses
 import math
 
 import numpy as np
@@ -53,7 +52,7 @@ def test_open_list_replaces_worse_duplicate():
 
 
 def _plain(cfg):
-    return dataclasses.replace(cfg, augmentations_enabled=False)
+    return cfg.replace(costs={"augmentations_enabled": False})
 
 
 def test_straight_at_top_speed_is_straight_and_meets_the_bound(setup):
@@ -61,7 +60,7 @@ def test_straight_at_top_speed_is_straight_and_meets_the_bound(setup):
     road = straight_road(400.0, 10.0)
     planner = Planner(m, road, veh, sur, _plain(cfg))
     plan = planner.plan(start_state(road, veh.v_max_mps))
-    assert plan.depth == cfg.horizon_primitives
+    assert plan.depth == cfg.timing.horizon_primitives
     assert plan.stats.stop_reason == "horizon"
     assert np.all(np.abs(plan.state(S.BETA)) < 1e-12)
     assert np.all(np.abs(plan.state(S.R)) < 1e-12)
@@ -69,9 +68,9 @@ def test_straight_at_top_speed_is_straight_and_meets_the_bound(setup):
     assert np.all(plan.families == Family.STRAIGHT)
     # Admissibility: at v_max on a straight, the bound is met exactly.
     progress = plan.s_m[-1] - plan.s_m[0]
-    bound = planner.top_speed_bound.distance(0.0, veh.v_max_mps, cfg.horizon_primitives)
+    bound = planner.top_speed_bound.distance(0.0, veh.v_max_mps, cfg.timing.horizon_primitives)
     assert progress == pytest.approx(bound, abs=1e-6)
-    assert progress == pytest.approx(veh.v_max_mps * cfg.horizon_s, abs=1e-6)
+    assert progress == pytest.approx(veh.v_max_mps * cfg.timing.horizon_s, abs=1e-6)
     # h at the root equals the true cost-to-go (0 lost metres).
     assert planner.heuristic_m(0.0, veh.v_max_mps, 0, plain=True) == pytest.approx(0.0, abs=1e-9)
 
@@ -83,7 +82,7 @@ def test_plain_heuristic_never_overestimates_on_a_straight(setup):
     for v0 in (10.0, 20.0):
         plan = planner.plan(start_state(road, v0))
         progress = plan.s_m[-1] - plan.s_m[0]
-        bound = planner.top_speed_bound.distance(0.0, v0, cfg.horizon_primitives)
+        bound = planner.top_speed_bound.distance(0.0, v0, cfg.timing.horizon_primitives)
         assert progress <= bound + 1e-9
 
 
@@ -112,9 +111,9 @@ def test_plan_is_deterministic(setup):
 def test_plan_is_a_full_reference(uturn_planner):
     cfg = uturn_planner.config
     plan = uturn_planner.plan(start_state(uturn_planner.road, 12.0))
-    assert plan.states.shape == (plan.depth * cfg.steps_per_primitive + 1, 6)
+    assert plan.states.shape == (plan.depth * cfg.timing.steps_per_primitive + 1, 6)
     assert plan.inputs.shape == (len(plan.t_s), 2)
-    assert np.allclose(np.diff(plan.t_s), cfg.integration_step_s)
+    assert np.allclose(np.diff(plan.t_s), cfg.timing.integration_step_s)
     assert np.all(np.isfinite(plan.inputs))
     veh = uturn_planner.vehicle
     assert np.all(np.abs(plan.inputs[:, 0]) <= veh.delta_max_rad)
@@ -124,9 +123,9 @@ def test_plan_is_a_full_reference(uturn_planner):
 def test_terminal_cost_known_answers(setup):
     veh, sur, m, cfg = setup
     from planner.road import road_from_segments
-    c = dataclasses.replace(cfg, w_term_beta_m_per_rad2=10.0, w_term_r_m_per_radps2=5.0,
-                            w_term_course_m_per_rad2=2.0, terminal_lookahead_s=1.0,
-                            terminal_beta_free_rad=0.3, terminal_kappa_straight_1pm=0.005)
+    c = cfg.replace(terminal=dict(w_term_beta_m_per_rad2=10.0, w_term_r_m_per_radps2=5.0,
+                                  w_term_course_m_per_rad2=2.0, terminal_lookahead_s=1.0,
+                                  terminal_beta_free_rad=0.3, terminal_kappa_straight_1pm=0.005))
     straight = Planner(m, straight_road(400.0, 10.0), veh, sur, c)
     # Straight ahead: all of |beta| is unwanted, r should be 0, course error = psi + beta.
     cost = straight.terminal_cost_m(np.array([100.0]), np.array([0.1]), np.array([10.0]),
@@ -138,14 +137,14 @@ def test_terminal_cost_known_answers(setup):
                                np.array([0.5]), np.array([0.4]))[0] == 0.0
     # On a left arc of radius 50 m (kappa 0.02): drifting into it (beta < 0) within the free
     # band costs nothing, the same slip against it costs all of it; r = v kappa is free.
-    only_beta = dataclasses.replace(c, w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0)
+    only_beta = c.replace(terminal=dict(w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0))
     arc = road_from_segments("arc", [{"arc": {"radius_m": 50.0, "angle_deg": 180.0, "direction": "left"}}],
                              closed=False, width_left_m=5.0, width_right_m=5.0)
     pa = Planner(m, arc, veh, sur, only_beta)
     cost = pa.terminal_cost_m(np.array([40.0, 40.0, 40.0]), np.zeros(3), np.full(3, 10.0),
                               np.array([-0.2, 0.2, -0.5]), np.zeros(3))
     assert cost == pytest.approx([0.0, 10.0 * 0.04, 10.0 * 0.04], rel=1e-9)
-    only_r = dataclasses.replace(c, w_term_beta_m_per_rad2=0.0, w_term_course_m_per_rad2=0.0)
+    only_r = c.replace(terminal=dict(w_term_beta_m_per_rad2=0.0, w_term_course_m_per_rad2=0.0))
     pr = Planner(m, arc, veh, sur, only_r)
     cost = pr.terminal_cost_m(np.array([40.0, 40.0]), np.zeros(2), np.full(2, 10.0),
                               np.zeros(2), np.array([0.2, -0.2]))
@@ -155,10 +154,10 @@ def test_terminal_cost_known_answers(setup):
 def test_goal_lookahead_keeps_the_straight_answer(setup):
     veh, sur, m, cfg = setup
     road = straight_road(400.0, 10.0)
-    c = dataclasses.replace(cfg, goal_lookahead=True)
+    c = cfg.replace(terminal={"goal_lookahead": True})
     a = Planner(m, road, veh, sur, c).plan(start_state(road, 15.0))
     b = Planner(m, road, veh, sur, cfg).plan(start_state(road, 15.0))
-    assert a.stats.stop_reason == "horizon" and a.depth == cfg.horizon_primitives
+    assert a.stats.stop_reason == "horizon" and a.depth == cfg.timing.horizon_primitives
     assert np.array_equal(a.states, b.states)
     # A car at the road's end, heading off it, has no child on the road.
     p = Planner(m, road, veh, sur, c)
@@ -171,8 +170,9 @@ def test_goal_lookahead_keeps_the_straight_answer(setup):
 def test_terminal_overspeed_cost_known_answer(setup):
     veh, sur, m, cfg = setup
     road = load_road("uturn")
-    c = dataclasses.replace(cfg, w_term_overspeed_m_per_mps2=3.0, terminal_envelope_share=0.8,
-                            w_term_beta_m_per_rad2=0.0, w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0)
+    c = cfg.replace(terminal=dict(w_term_overspeed_m_per_mps2=3.0, terminal_envelope_share=0.8,
+                                  w_term_beta_m_per_rad2=0.0, w_term_r_m_per_radps2=0.0,
+                                  w_term_course_m_per_rad2=0.0))
     p = Planner(m, road, veh, sur, c)
     s = np.array([60.0, 60.0])
     v_env = float(np.interp(60.0, p.envelope_bound._s, p.envelope_bound.v_env))
