@@ -151,6 +151,16 @@ class PrimitivesConfig:
                                    doc="rear-slip values of the input grid of the drivability check")
     feasibility_check_fractions: tuple[float, ...] = field(
         list, "", low=0.0, high=1.0, doc="fractions of the primitive (0..1) at which drivability is checked")
+    transient_enabled: bool = field(bool, doc="also expand full-model transient primitives (ramp-and-hold "
+                                              "inputs integrated on the model)")
+    transient_n_delta: int = field(int, "", low=2, high=41,
+                                   doc="steering targets of the transient family, evenly over the input box")
+    transient_n_lam: int = field(int, "", low=2, high=41,
+                                 doc="rear-slip targets of the transient family, evenly over the input box")
+    transient_ramp_s: float = field(float, "s", positive=True,
+                                    doc="time over which the transient inputs ramp from the start's to the target")
+    transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
+                                          doc="transient children ending with a larger |side-slip| are dropped")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,6 +272,11 @@ class PlannerConfig:
         if not _is_multiple(self.timing.primitive_duration_s, h):
             raise ConfigError(f"{where}: field 'timing.primitive_duration_s' must be a whole multiple of "
                               f"'primitives.bicycle_dt_s'")
+        ramp = self.primitives.transient_ramp_s
+        if not _is_multiple(ramp, dt) or ramp > self.timing.primitive_duration_s + 1e-12:
+            raise ConfigError(f"{where}: field 'primitives.transient_ramp_s' [s] must be a whole multiple of "
+                              f"'timing.integration_step_s' ({dt} s) and at most 'timing.primitive_duration_s', "
+                              f"got {ramp}")
 
     def replace(self, **changes: Mapping[str, Any]) -> "PlannerConfig":
         """A copy with some fields changed, by section: e.g.

@@ -1,6 +1,6 @@
 """Motion primitives: the children of a node, in the node's body frame.
 
-Three families (paper section "Node expansion"):
+Four families (the first three after the paper's section "Node expansion"):
 
 * **ESM** -- new steady states ``(beta, r)`` sampled around the current one
   on a pattern that is denser near it, snapped to a fixed lattice, ``v`` from
@@ -19,7 +19,11 @@ Three families (paper section "Node expansion"):
   region, integrated (RK4) with the linear-tyre single-track model
   (:func:`esm.model.linear_dynamics`, stiffnesses from the Magic Formula).
 
-For all families ``x, y, psi`` follow from the kinematics (MODEL.md eq. 1),
+* **transient** -- full-model ramp-and-hold inputs over the whole input box
+  (:mod:`planner.transient`): drift entries, flips and exits, exact for
+  their inputs; end states snapped to the lattices.
+
+For the first three families ``x, y, psi`` follow from the kinematics (MODEL.md eq. 1),
 integrated with the trapezoid rule at the integration step. Everything here
 depends only on the start's dynamic state and inputs, not on its pose, so a
 :class:`PrimitiveLibrary` caches one :class:`PrimitiveBatch` per start. The
@@ -38,9 +42,12 @@ import numpy as np
 
 from esm.limits import LongitudinalLimits, longitudinal_limits
 from esm.manifold import Manifold
+from esm.model import StateIndex as S
 from esm.model import dynamics, kinematics, linear_dynamics, linear_tyre
 from esm.params import Surface, Vehicle
+from esm.simulate import rk4_step
 from planner.config import PlannerConfig
+from planner.transient import TransientModel
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +58,7 @@ class Family(enum.IntEnum):
     ESM = 0
     STRAIGHT = 1
     BICYCLE = 2
+    TRANSIENT = 3
 
 
 class StartKey(NamedTuple):
@@ -76,6 +84,10 @@ class PrimitiveBatch:
         x_m, y_m, psi_rad: (C,) end pose relative to the start.
         xc_m, yc_m, psic_rad: (C, K) poses at the check sub-steps.
         change_cost_m: (C,) weighted cost of the change of (v, beta, r) [m].
+        stray_m: (C,) largest distance of a footprint corner, at any
+            integration step, from the chord between the two road checks
+            around it [m] (see :meth:`PrimitiveLibrary._between_checks`).
+        chord_m: (C,) longest such chord [m].
     """
 
     family: np.ndarray
@@ -91,6 +103,8 @@ class PrimitiveBatch:
     yc_m: np.ndarray
     psic_rad: np.ndarray
     change_cost_m: np.ndarray
+    stray_m: np.ndarray
+    chord_m: np.ndarray
 
     def __len__(self) -> int:
         return len(self.family)
@@ -180,6 +194,18 @@ class PrimitiveLibrary:
         acc = dynamics(vehicle, surface, np.full_like(lam, 10.0), z, z, z, lam).v_dot
         acc = np.maximum.accumulate(acc)          # monotone for the inversion
         self._acc_table, self._lam_table = acc, lam
+        # Transient family: targets on an even grid over the whole input box.
+        p = cfg.primitives
+        self.transient: TransientModel | None = None
+        if p.transient_enabled:
+            ramp_steps = int(round(p.transient_ramp_s / self.dt))
+            self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps)
+            D, L = np.meshgrid(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, p.transient_n_delta),
+                               np.linspace(vehicle.lam_min, vehicle.lam_max, p.transient_n_lam), indexing="ij")
+            self._transient_targets = (D.ravel(), L.ravel())
+        half_l, half_w = 0.5 * vehicle.length_m, 0.5 * vehicle.width_m
+        self._corner_a = np.array([half_l, half_l, -half_l, -half_l])
+        self._corner_b = np.array([half_w, -half_w, -half_w, half_w])
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -289,19 +315,19 @@ class PrimitiveLibrary:
         n = len(delta)
         h = cfg.primitives.bicycle_dt_s
         nb = int(round(self.Ts / h))
-        v = np.full(n, k.v_mps); b = np.full(n, k.beta_rad); r = np.full(n, k.r_radps)
-        Vb, Bb, Rb = [v], [b], [r]
+        x = np.empty((n, 3))
+        x[:, 0], x[:, 1], x[:, 2] = k.v_mps, k.beta_rad, k.r_radps
+        Vb, Bb, Rb = [x[:, 0]], [x[:, 1]], [x[:, 2]]
         vmin = self.vehicle.v_min_mps
-        f = lambda v_, b_, r_: linear_dynamics(self.vehicle, self.tyre, np.maximum(v_, vmin), b_, r_, delta, lam)
-        for _ in range(nb):
-            k1 = f(v, b, r)
-            k2 = f(v + 0.5 * h * k1[0], b + 0.5 * h * k1[1], r + 0.5 * h * k1[2])
-            k3 = f(v + 0.5 * h * k2[0], b + 0.5 * h * k2[1], r + 0.5 * h * k2[2])
-            k4 = f(v + h * k3[0], b + h * k3[1], r + h * k3[2])
-            v = v + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            b = b + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            r = r + h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            Vb.append(v); Bb.append(b); Rb.append(r)
+
+        def f(_t: float, x_: np.ndarray) -> np.ndarray:
+            return np.stack(linear_dynamics(self.vehicle, self.tyre, np.maximum(x_[:, 0], vmin), x_[:, 1], x_[:, 2],
+                                            delta, lam), axis=-1)
+
+        for j in range(nb):
+            x = rk4_step(f, j * h, x, h)
+            Vb.append(x[:, 0]); Bb.append(x[:, 1]); Rb.append(x[:, 2])
+        v, b, r = x[:, 0], x[:, 1], x[:, 2]
         Vb, Bb, Rb = (np.stack(a, axis=1) for a in (Vb, Bb, Rb))       # (n, nb+1)
         # Linear interpolation onto the integration steps.
         m = self.M // nb
@@ -359,15 +385,79 @@ class PrimitiveLibrary:
         change = cfg.costs.w_dv_m_per_mps2 * dv ** 2 + cfg.costs.w_dbeta_m_per_rad2 * db ** 2 + cfg.costs.w_dr_m_per_radps2 * dr ** 2
         if not cfg.costs.augmentations_enabled:
             change = np.zeros_like(change)
+        # End states of the ramp families lie on the lattices already.
+        ends = (V[:, -1].copy(), B[:, -1].copy(), R[:, -1].copy())
+        tr = self._transient(k)
+        if tr is not None:
+            st, tD, tL = tr
+            n = len(st)
+            fam = np.concatenate([fam, np.full(n, Family.TRANSIENT, dtype=np.int8)])
+            X, Y, psi = (np.vstack([A, st[:, :, i]]) for A, i in ((X, S.X), (Y, S.Y), (psi, S.PSI)))
+            V, B, R = (np.vstack([A, st[:, :, i]]) for A, i in ((V, S.V), (B, S.BETA), (R, S.R)))
+            Dl, Lm = np.vstack([Dl, tD]), np.vstack([Lm, tL])
+            change = np.concatenate([change, np.zeros(n)])
+            # The model's end states are snapped to the lattices, so that the
+            # children of a transient child share starts (and the cache).
+            p = cfg.primitives
+            snap = lambda a, q: np.rint(a / q) * q
+            ends = tuple(np.concatenate([e, snap(st[:, -1, i], q)]) for e, i, q in
+                         zip(ends, (S.V, S.BETA, S.R), (p.lattice_v_mps, p.lattice_beta_rad, p.lattice_r_radps)))
+        dev, chord = self._between_checks(X, Y, psi)
         ci = self.check_idx
         batch = PrimitiveBatch(
-            family=fam, v_mps=V[:, -1].copy(), beta_rad=B[:, -1].copy(), r_radps=R[:, -1].copy(),
+            family=fam, v_mps=ends[0], beta_rad=ends[1], r_radps=ends[2],
             delta_rad=Dl[:, -1].copy(), lam=Lm[:, -1].copy(), x_m=X[:, -1].copy(), y_m=Y[:, -1].copy(),
             psi_rad=psi[:, -1].copy(), xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci],
-            change_cost_m=change)
+            change_cost_m=change, stray_m=dev, chord_m=chord)
         if not fine:
             return batch, None
         return batch, (X, Y, psi, V, B, R, Dl, Lm)
+
+    def _transient(self, k: StartKey):
+        """Transient family: ``(states (C, M+1, 6), delta (C, M+1), lam (C, M+1))``
+        of the children that stay within the speed range and end within the
+        side-slip bound, or None when the family is off."""
+        if self.transient is None:
+            return None
+        dT = np.append(self._transient_targets[0], k.delta_rad)        # the grid, and holding the start's inputs
+        lT = np.append(self._transient_targets[1], k.lam)
+        ro = self.transient.rollouts(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam, dT, lT)
+        st = ro.states
+        veh = self.vehicle
+        v = st[:, :, S.V]
+        ok = (np.all(np.isfinite(st), axis=(1, 2)) & (v.min(axis=1) >= veh.v_min_mps)
+              & (v.max(axis=1) <= veh.v_max_mps)
+              & (np.abs(st[:, -1, S.BETA]) <= self.config.primitives.transient_beta_max_rad))
+        return st[ok], ro.delta_rad[ok], ro.lam[ok]
+
+    def _between_checks(self, X: np.ndarray, Y: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """How far a footprint corner strays between two road checks.
+
+        The search checks the footprint only at the check sub-steps; the car
+        is driven (and judged) at every integration step. Between two checks
+        each corner follows a short path; this returns, per child, the largest
+        distance of any corner sample from the chord between the two checks
+        that enclose it, and the longest such chord [m]. Along a chord the
+        edge distance is no lower than at its ends, less the chord's sagitta
+        against the tightest inside edge (``chord^2 / (8 R_inside)``), so a
+        child whose checked corners keep ``stray + chord^2/(8 R_inside)``
+        inside the edges is on the road at every integration step.
+        """
+        C = X.shape[0]
+        if C == 0:
+            return np.zeros(0), np.zeros(0)
+        cp, sp = np.cos(psi)[..., None], np.sin(psi)[..., None]
+        cx = X[..., None] + self._corner_a * cp - self._corner_b * sp              # (C, M+1, 4)
+        cy = Y[..., None] + self._corner_a * sp + self._corner_b * cp
+        st = self.check_stride
+        idx = np.arange(len(self.check_idx))[:, None] * st + np.arange(st + 1)     # (K, st+1)
+        px, py = cx[:, idx], cy[:, idx]                                           # (C, K, st+1, 4)
+        ax, ay = px[:, :, :1], py[:, :, :1]
+        ux, uy = px[:, :, -1:] - ax, py[:, :, -1:] - ay
+        L2 = ux * ux + uy * uy
+        t = np.clip(((px - ax) * ux + (py - ay) * uy) / np.maximum(L2, 1e-18), 0.0, 1.0)
+        dev = np.hypot(px - ax - t * ux, py - ay - t * uy)
+        return dev.reshape(C, -1).max(axis=1), np.sqrt(L2.reshape(C, -1).max(axis=1))
 
     # ---------------------------------------------------------------- API
 

@@ -54,6 +54,14 @@ primitives:                    # motion primitive families and their drivability
   feasibility_n_delta: 13      # [-]
   feasibility_n_lam: 11        # [-]
   feasibility_check_fractions: [0.25, 0.75]   # [-]
+  # Full-model transient family: from the start's inputs, ramp to a target on
+  # an even grid over the whole input box (plus the start's own inputs), hold,
+  # and integrate all six states on the model. Drift entries, flips and exits.
+  transient_enabled: true
+  transient_n_delta: 9         # [-] steering targets over [-delta_max, delta_max]
+  transient_n_lam: 5           # [-] rear-slip targets over [lam_min, lam_max]
+  transient_ramp_s: 0.2        # [s] ramp time of the inputs, then held
+  transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
 
 costs:                         # cost (metres of progress lost), heuristic, envelope, prunes
   heuristic_weight: 1.5        # [-] >= 1; 1 = admissible A*, larger = greedier

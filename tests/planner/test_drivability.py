@@ -52,14 +52,15 @@ def test_turning_the_path_right_in_a_left_drift_is_not(lib):
 
 def test_kept_children_of_a_drifting_start_respect_the_friction_circle(lib, manifold, gravel, vehicle):
     # independent bound: the tyres cannot accelerate the car harder than D g
-    from planner.primitives import StartKey
+    from planner.primitives import Family, StartKey
     R15 = manifold.R_m[np.argmin(np.abs(manifold.R_m - 15.0))]     # the built radius nearest 15 m
     i = np.flatnonzero(manifold.R_m == R15)[20]
     k = StartKey(manifold.v_mps[i], manifold.beta_rad[i], manifold.yaw_rate_radps[i],
                  manifold.delta_rad[i], manifold.lam[i])
     b = lib.batch(k)
     raw = lib._ramp_targets(k)[0]
-    assert 0 < len(b) < len(raw)                  # the check keeps some and rejects some
+    n_ramp = int(np.count_nonzero(b.family != Family.TRANSIENT))
+    assert 0 < n_ramp < len(raw)                  # the check keeps some and rejects some
     Ts = lib.Ts
     a_long = (b.v_mps - k.v_mps) / Ts
     a_lat = 0.5 * (b.v_mps + k.v_mps) * (0.5 * (b.r_radps + k.r_radps) + (b.beta_rad - k.beta_rad) / Ts)

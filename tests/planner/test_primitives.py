@@ -32,15 +32,16 @@ def test_straight_family_at_top_speed(lib):
 def test_speed_changes_use_the_real_limits(lib):
     lim = longitudinal_limits(lib.vehicle, lib.surface)
     b = lib.batch(StartKey(15.0, 0.0, 0.0, 0.0, 0.0))
-    dv = b.v_mps - 15.0
+    dv = (b.v_mps - 15.0)[b.family != Family.TRANSIENT]       # the transients are the model itself
     assert dv.max() <= lim.accel_max_mps2 * lib.Ts + 1e-9
     assert -dv.min() <= lim.brake_max_mps2 * lib.Ts + 1e-9
-    st = b.family == Family.STRAIGHT
+    st = b.family[b.family != Family.TRANSIENT] == Family.STRAIGHT
     # The straight family reaches (nearly) the full limits, not a timid step.
     assert dv[st].max() > 0.95 * lim.accel_max_mps2 * lib.Ts
     assert -dv[st].min() > 0.95 * lim.brake_max_mps2 * lib.Ts
     # Accelerating straight primitives carry a positive rear slip, braking a negative one.
-    assert np.all(b.lam[st][dv[st] > 0.5] > 0) and np.all(b.lam[st][dv[st] < -0.5] < 0)
+    lam = b.lam[b.family != Family.TRANSIENT]
+    assert np.all(lam[st][dv[st] > 0.5] > 0) and np.all(lam[st][dv[st] < -0.5] < 0)
 
 
 def test_esm_targets_are_on_the_manifold(lib):
