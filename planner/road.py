@@ -44,11 +44,12 @@ import numpy as np
 from esm.common.strict_yaml import Field, check_mapping, check_value, read_yaml_mapping, resolve_named_file
 from esm.common.errors import ConfigError
 from planner.errors import RoadError
+from planner.tracks_location import shipped_tracks_dir
 
 log = logging.getLogger(__name__)
 
-TRACKS_DIR = Path(__file__).resolve().parents[1] / "tracks"
-"""Folder of the shipped track files (project root ``/tracks``)."""
+TRACKS_DIR = shipped_tracks_dir()
+"""Folder of the shipped track files (``tracks/`` in the source tree, ``planner/tracks`` in a wheel)."""
 
 NODE_SPACING_M = 0.25
 """Target spacing of the centreline nodes [m]."""
