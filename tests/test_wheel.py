@@ -2,7 +2,9 @@
 fresh virtual environment and run every command from a folder outside the
 checkout, with no PYTHONPATH, so only the installed files can be used.
 
-Takes about 25 s (most of it the drive); see the README.
+About 25 s of CPU, most of it the drive, so it runs with the rest of the
+suite. Building the wheel needs the build requirement (setuptools) from the
+package index, as ``pip install .`` does.
 """
 from __future__ import annotations
 
