@@ -199,10 +199,10 @@ def mesh_study(problem: OcpProblem, factors: Sequence[int] = (1, 2, 4),
 
 
 def scenario(track: str, *, v0_mps: float | None = None, n_intervals: int | None = None,
-             d0_m: float = 0.0, settings: Any = None) -> OcpProblem:
+             d0_m: float = 0.0, settings: Any = None, s0_m: float = 0.0) -> OcpProblem:
     """The reference-scenario problem on a track (shipped name or file).
 
-    Start at ``s = 0``, lateral offset ``d0_m`` (0: the centreline), heading
+    Start at ``s = s0_m`` (default 0), lateral offset ``d0_m`` (0: the centreline), heading
     along the road, ``beta = r = 0``, speed ``v0_mps`` (default 12 m/s open,
     13 m/s closed); end at the finish line, or after one lap of a closed track.
 
@@ -212,7 +212,8 @@ def scenario(track: str, *, v0_mps: float | None = None, n_intervals: int | None
     from planner.road import load_road
     from ocp.problem import scenario_problem
 
-    problem = scenario_problem(load_road(track), v0_mps=v0_mps, n_intervals=n_intervals, settings=settings)
+    problem = scenario_problem(load_road(track), v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
+                               s0_m=s0_m)
     if d0_m:
         problem = dataclasses.replace(problem, start=dataclasses.replace(problem.start, n_m=float(d0_m)))
     return problem

@@ -22,6 +22,7 @@ from typing import Any
 from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, schema_of
 from esm.common.errors import ConfigError
 from esm.params import Surface, Vehicle, load_surface, load_vehicle
+from ocp.errors import OcpError
 
 
 class SpatialState(enum.IntEnum):
@@ -232,23 +233,33 @@ def default_mesh_size(length_m: float, ds_m: float = 1.0) -> int:
 def scenario_problem(road: Any, *, v0_mps: float | None = None, n_intervals: int | None = None,
                      vehicle: str | Path | Vehicle = "reference_car",
                      surface: str | Path | Surface = "gravel",
-                     settings: OcpSettings | None = None) -> OcpProblem:
+                     settings: OcpSettings | None = None, s0_m: float = 0.0) -> OcpProblem:
     """The reference-scenario problem on ``road`` (MODEL.md section 4).
 
-    Start at ``s = 0`` on the centreline, heading along the road, ``beta = r = 0``,
-    speed ``v0_mps`` (default 12 m/s on an open road, 13 m/s on a closed one);
-    the end is the finish line of an open road, or one full lap of a closed one.
+    Start at arc length ``s0_m`` (default 0) on the centreline, heading along
+    the road, ``beta = r = 0``, speed ``v0_mps`` (default 12 m/s on an open
+    road, 13 m/s on a closed one); the end is the finish line of an open road,
+    or one full lap of a closed one (back at ``s0_m``).
+
+    Raises:
+        OcpError: ``s0_m`` not a finite arc length on the road (before the
+            finish line of an open road; within one lap of a closed one).
     """
     closed = bool(getattr(road, "closed", False))
     if v0_mps is None:
         v0_mps = DEFAULT_V0_CLOSED_MPS if closed else DEFAULT_V0_OPEN_MPS
-    s_end = float(road.length_m) if closed else float(getattr(road, "finish_s_m", road.length_m))
+    s_finish = float(road.length_m) if closed else float(getattr(road, "finish_s_m", road.length_m))
+    s0 = float(s0_m)
+    if not (math.isfinite(s0) and 0.0 <= s0 < (road.length_m if closed else s_finish)):
+        raise OcpError(f"s0 = {s0_m} m: the start must lie on the road, in [0, "
+                       f"{road.length_m if closed else s_finish:.3f}) m")
+    s_end = s0 + float(road.length_m) if closed else s_finish
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     surf = surface if isinstance(surface, Surface) else load_surface(surface)
     settings = settings or OcpSettings()
     return OcpProblem(
         vehicle=veh, surface=surf, road=road,
-        start=StartState(s_m=0.0, v_mps=float(v0_mps)),
+        start=StartState(s_m=s0, v_mps=float(v0_mps)),
         s_end_m=s_end,
-        n_intervals=int(n_intervals) if n_intervals is not None else default_mesh_size(s_end),
+        n_intervals=int(n_intervals) if n_intervals is not None else default_mesh_size(s_end - s0),
         weights=settings.weights, options=settings.options, ipopt=settings.ipopt)

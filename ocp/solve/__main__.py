@@ -36,7 +36,8 @@ def _body(argv: Sequence[str] | None) -> int:
 
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
-    problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings)
+    problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings,
+                       s0_m=args.s0)
     result = solve(problem)
     out = args.out if args.out is not None else Path("out") / "ocp" / str(problem.road.name)
     save_result(result, out)

@@ -212,3 +212,20 @@ def test_closed_track_problem_is_a_full_lap():
     assert prob.start.v_mps == 13.0 and prob.s_end_m == pytest.approx(road.length_m)
     assert prob.n_intervals == default_mesh_size(road.length_m)
     check_problem(prob)
+
+
+def test_a_start_anywhere_runs_to_the_finish_or_round_the_lap(vehicle):
+    # open road: from s0 = 40 m at top speed, the time is (100 - 40) / v_max
+    prob = scenario_problem(straight_road(100.0, 10.0), v0_mps=vehicle.v_max_mps, s0_m=40.0, n_intervals=12)
+    assert prob.start.s_m == 40.0 and prob.s_end_m == 100.0
+    res = solve(prob)
+    assert res.success, res.status
+    assert res.min_time_s == pytest.approx(60.0 / vehicle.v_max_mps, rel=1e-4)
+    # closed road: one full lap back to s0
+    road = load_road("mixed_circuit")
+    lap = scenario_problem(road, s0_m=300.0)
+    assert lap.start.s_m == 300.0 and lap.s_end_m == pytest.approx(300.0 + road.length_m)
+    check_problem(lap)
+    for bad in (-1.0, road.length_m, float("nan")):
+        with pytest.raises(OcpError, match="s0"):
+            scenario_problem(road, s0_m=bad)
