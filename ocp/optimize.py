@@ -19,7 +19,8 @@ from ocp.errors import OcpError
 from ocp.guess import simple_guess, trajectory_guess
 from ocp.problem import OcpProblem, SpatialInput, SpatialState, LoadIndex
 from ocp.result import MeshSolution, OcpResult
-from ocp.transcription import RoadOnMesh, Transcription, corner_offsets, transcribe
+from ocp.transcription import RoadOnMesh, Transcription, transcribe
+from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
 

@@ -16,18 +16,13 @@ and the time to the end is ``T = ∫ dt/ds ds`` (Radau/Legendre quadrature of
 the collocation polynomial).
 
 Road rule: all four footprint corners ``(a, b) = (±length/2, ±width/2)`` in
-the body frame must have ``-w_right(s) <= d_corner <= w_left(s)``. The corner
-offset is computed in the *osculating circle* of the road at the CoG's
-``s``: with ``dx = a cos xi - b sin xi`` (along the road) and
-``dy = n + a sin xi + b cos xi`` (across it),
-
-    d_corner = (2 dy - kappa (dx^2 + dy^2)) / (1 + sqrt((1 - kappa dy)^2 + (kappa dx)^2))
-
-which is exact on straights and circular arcs (it reduces to ``dy`` for
-``kappa = 0``) and approximate only where the curvature changes within the
-car's half-length; the widths are taken at the CoG's ``s``. This is tighter
-than the small-curvature form ``d = dy``, which is off by about
-``dx^2 kappa / 2`` (17 cm on a 15 m arc).
+the body frame must have ``-w_right(s) <= d_corner <= w_left(s)``, with the
+widths taken at the CoG's ``s``. The corner offsets ``d_corner`` are those of
+the planner's footprint rule, computed in closed form in the *osculating
+circle* of the road at the CoG's ``s``
+(:func:`planner.road.footprint.corner_offsets`: exact on straights and
+circular arcs, approximate only where the curvature changes within the car's
+half-length).
 
 Curvature and widths enter at the collocation points only, whose ``s`` are
 fixed by the mesh, so they are numbers evaluated from the road (exactly,
@@ -52,14 +47,13 @@ import numpy as np
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
 from ocp.problem import LoadIndex, OcpProblem, SpatialInput, SpatialState
+from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
 
 NX = len(SpatialState)
 NU = len(SpatialInput)
 NZ = len(LoadIndex)
-#: Corners of the footprint as (longitudinal, lateral) signs.
-CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
 #: Share of an interval by which the right-end collocation point is moved
 #: inside the interval when the road is evaluated there (left limit at a break).
 _INSIDE = 1e-7
@@ -103,22 +97,6 @@ def collocation(scheme: str, degree: int) -> Collocation:
         if r > 0:
             B[r - 1] = np.polyint(p)(1.0)
     return Collocation(tau, C, D, B)
-
-
-def corner_offsets(n: Any, xi: Any, kappa: Any, length_m: float, width_m: float, ops: Any = np) -> list[Any]:
-    """Lateral offsets (m) of the four footprint corners, ordered as
-    :data:`CORNER_SIGNS`, in the osculating circle of the road (module doc).
-
-    Works on numpy arrays (``ops=np``) and CasADi symbols (``ops=ca``).
-    """
-    out = []
-    for sa, sb in CORNER_SIGNS:
-        a, b = sa * length_m / 2.0, sb * width_m / 2.0
-        dx = a * ops.cos(xi) - b * ops.sin(xi)
-        dy = n + a * ops.sin(xi) + b * ops.cos(xi)
-        q = dx * dx + dy * dy
-        out.append((2.0 * dy - kappa * q) / (1.0 + ops.sqrt((1.0 - kappa * dy) ** 2 + (kappa * dx) ** 2)))
-    return out
 
 
 def point_function(problem: OcpProblem) -> ca.Function:

@@ -1,0 +1,45 @@
+"""Loading a track by name or path, and where the shipped tracks live.
+
+Everything that knows the location of the shipped track files is in this
+module (:data:`TRACKS_DIR`, :func:`shipped_tracks`, :func:`load_road`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from esm.common.strict_yaml import resolve_named_file
+from planner.errors import RoadError
+from planner.road.frenet import Road
+from planner.road.segments import load_segment_yaml, road_errors
+from planner.road.tum_csv import load_csv
+
+TRACKS_DIR = Path(__file__).resolve().parents[2] / "tracks"
+"""Folder of the shipped track files (project root ``/tracks``)."""
+
+
+def shipped_tracks() -> list[str]:
+    """Names of the tracks in the project's ``tracks/`` folder."""
+    return sorted({p.stem for p in TRACKS_DIR.glob("*.yaml")} | {p.stem for p in TRACKS_DIR.glob("*.csv")})
+
+
+def load_road(name_or_path: str | Path) -> Road:
+    """Load a track: a shipped name (``"uturn"``) or a path to a ``.yaml`` /
+    ``.yml`` segment file or a ``.csv`` point file.
+
+    Raises:
+        RoadError: unknown name, missing file, wrong suffix, or bad content.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        if not path.is_file():
+            raise RoadError(f"{path}: track file not found")
+        return load_csv(path)
+    if not suffix and "/" not in text and (TRACKS_DIR / f"{text}.csv").is_file():
+        return load_csv(TRACKS_DIR / f"{text}.csv")
+    if suffix and suffix not in (".yaml", ".yml"):
+        raise RoadError(f"{path}: a track file must end in .yaml, .yml or .csv")
+    with road_errors():
+        resolved = resolve_named_file(name_or_path, TRACKS_DIR, "track")
+    return load_segment_yaml(resolved)
