@@ -23,6 +23,7 @@ import numpy as np
 from esm.common.atomic_write import write_bytes, write_json, write_text
 from ocp.optimize import MeshStudy, mesh_study, scenario, solve
 from ocp.result import OcpResult
+from planner.road import RoadLike
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +45,7 @@ class Comparison:
     """
 
     track: str
-    road: Any
+    road: RoadLike
     v0_mps: float
     drive: Any
     ocp: OcpResult
@@ -73,7 +74,7 @@ class Comparison:
         d, o = self.drive, self.ocp
         pt = np.asarray(d.plan_time_ms, dtype=float)
         return {
-            "track": str(getattr(self.road, "name", self.track)),
+            "track": str(self.road.name),
             "v0_mps": self.v0_mps,
             "planner_time_s": self.planner_time_s,
             "ocp_time_s": self.ocp_time_s,

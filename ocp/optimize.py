@@ -38,13 +38,13 @@ def check_problem(problem: OcpProblem) -> None:
             footprint off the road (each with the offending numbers).
     """
     p, veh, st = problem, problem.vehicle, problem.start
-    name = getattr(p.road, "name", "?")
+    name = p.road.name
     if p.n_intervals < MIN_INTERVALS:
         raise OcpError(f"mesh of {p.n_intervals} intervals; need at least {MIN_INTERVALS}")
     if not p.s_end_m > st.s_m:
         raise OcpError(f"end arc length {p.s_end_m} m is not after the start s = {st.s_m} m")
     L = float(p.road.length_m)
-    closed = bool(getattr(p.road, "closed", False))
+    closed = bool(p.road.closed)
     if closed:
         if p.s_end_m - st.s_m > L + 1e-9:
             raise OcpError(f"closed road '{name}' is {L:.3f} m long; the problem spans "
@@ -125,7 +125,7 @@ def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
     w0 = simple_guess(tr) if warm_start is None else trajectory_guess(tr, warm_start)
     build_time = time.perf_counter() - t0
     log.info("OCP '%s': %d intervals, %d variables, %d constraints; built in %.2f s; Ipopt running",
-             getattr(problem.road, "name", "?"), tr.N, tr.nlp["x"].numel(), tr.nlp["g"].numel(), build_time)
+             problem.road.name, tr.N, tr.nlp["x"].numel(), tr.nlp["g"].numel(), build_time)
     t1 = time.perf_counter()
     try:
         sol = solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
@@ -146,7 +146,7 @@ def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
                        min_time_s=T if success else None, last_iterate_time_s=T, rate_penalty_s=J_rate,
                        trajectory=traj, mesh=mesh, problem=resolved, w_opt=w)
     log.info("OCP '%s': %s after %d iterations in %.2f s; time %.4f s",
-             getattr(problem.road, "name", "?"), status, result.iterations, solve_time, T)
+             problem.road.name, status, result.iterations, solve_time, T)
     return result
 
 

@@ -14,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from planner.road import RoadLike  # noqa: E402
+
 PLANNER_STYLE = {"color": "tab:blue", "label": "planner"}
 OCP_STYLE = {"color": "tab:red", "label": "OCP optimum", "linestyle": "--"}
 
@@ -25,14 +27,14 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _edges(road: Any, ds_m: float = 0.5):
+def _edges(road: RoadLike, ds_m: float = 0.5):
     smp = road.sample(ds_m)
     left = road.to_cartesian(smp.s_m, smp.w_left_m)
     right = road.to_cartesian(smp.s_m, -smp.w_right_m)
     return smp, left, right
 
 
-def track_figure(road: Any, planner_traj: Any, ocp_traj: Any) -> bytes:
+def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any) -> bytes:
     """Both paths (CoG) on the road, with the road edges."""
     smp, left, right = _edges(road)
     fig, ax = plt.subplots(figsize=(8, 7))
@@ -47,7 +49,7 @@ def track_figure(road: Any, planner_traj: Any, ocp_traj: Any) -> bytes:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="best")
-    ax.set_title(f"{getattr(road, 'name', '')}: paths of the centre of gravity")
+    ax.set_title(f"{road.name}: paths of the centre of gravity")
     return _png(fig)
 
 

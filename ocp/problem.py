@@ -2,7 +2,7 @@
 
 An :class:`OcpProblem` names everything the optimum depends on: the car and
 the surface (YAML data of :mod:`esm.params`), the road (a
-:class:`planner.road.Road` or anything with its interface), the start state
+:class:`planner.road.Road` or any :class:`planner.road.RoadLike`), the start state
 in road coordinates, the arc length to reach, the mesh size, the cost
 weights and the transcription/Ipopt options. :func:`ocp.optimize.solve`
 turns it into an :class:`ocp.result.OcpResult`; :meth:`OcpProblem.to_dict`
@@ -22,6 +22,7 @@ from typing import Any
 from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, schema_of
 from esm.common.errors import ConfigError
 from esm.params import Surface, Vehicle, load_surface, load_vehicle
+from planner.road import RoadLike
 
 
 class SpatialState(enum.IntEnum):
@@ -177,7 +178,7 @@ class OcpProblem:
 
     Attributes:
         vehicle, surface: car and road surface.
-        road: the road (a :class:`planner.road.Road` or the same interface).
+        road: the road (a :class:`planner.road.Road` or any :class:`planner.road.RoadLike`).
         start: start state in road coordinates.
         s_end_m: arc length to reach, m (for a closed road at most one lap
             beyond ``start.s_m``).
@@ -189,7 +190,7 @@ class OcpProblem:
 
     vehicle: Vehicle
     surface: Surface
-    road: Any
+    road: RoadLike
     start: StartState
     s_end_m: float
     n_intervals: int
@@ -212,9 +213,8 @@ class OcpProblem:
         return {
             "vehicle": self.vehicle.to_dict(),
             "surface": self.surface.to_dict(),
-            "road": {"name": getattr(road, "name", "?"), "closed": bool(getattr(road, "closed", False)),
-                     "length_m": float(road.length_m),
-                     "finish_s_m": float(getattr(road, "finish_s_m", road.length_m))},
+            "road": {"name": road.name, "closed": bool(road.closed), "length_m": float(road.length_m),
+                     "finish_s_m": float(road.finish_s_m)},
             "start": dataclasses.asdict(self.start),
             "s_end_m": float(self.s_end_m),
             "n_intervals": int(self.n_intervals),
@@ -229,7 +229,7 @@ def default_mesh_size(length_m: float, ds_m: float = 1.0) -> int:
     return max(10, int(math.ceil(length_m / ds_m)))
 
 
-def scenario_problem(road: Any, *, v0_mps: float | None = None, n_intervals: int | None = None,
+def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals: int | None = None,
                      vehicle: str | Path | Vehicle = "reference_car",
                      surface: str | Path | Surface = "gravel",
                      settings: OcpSettings | None = None) -> OcpProblem:
@@ -239,10 +239,10 @@ def scenario_problem(road: Any, *, v0_mps: float | None = None, n_intervals: int
     speed ``v0_mps`` (default 12 m/s on an open road, 13 m/s on a closed one);
     the end is the finish line of an open road, or one full lap of a closed one.
     """
-    closed = bool(getattr(road, "closed", False))
+    closed = bool(road.closed)
     if v0_mps is None:
         v0_mps = DEFAULT_V0_CLOSED_MPS if closed else DEFAULT_V0_OPEN_MPS
-    s_end = float(road.length_m) if closed else float(getattr(road, "finish_s_m", road.length_m))
+    s_end = float(road.length_m) if closed else float(road.finish_s_m)
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     surf = surface if isinstance(surface, Surface) else load_surface(surface)
     settings = settings or OcpSettings()

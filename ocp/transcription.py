@@ -39,14 +39,14 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
-from ocp.problem import LoadIndex, OcpProblem, SpatialInput, SpatialState
+from ocp.problem import LoadIndex, OcpOptions, OcpProblem, SpatialInput, SpatialState
+from planner.road import RoadLike
 from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
@@ -136,10 +136,11 @@ def point_function(problem: OcpProblem) -> ca.Function:
 class RoadOnMesh:
     """The road evaluated where the transcription needs it (closed roads wrap)."""
 
-    def __init__(self, road: Any, options: Any) -> None:
+    def __init__(self, road: RoadLike, options: OcpOptions) -> None:
         self.road = road
-        self.closed = bool(getattr(road, "closed", False))
+        self.closed = bool(road.closed)
         self.length_m = float(road.length_m)
+        self._exact = {"kappa": road.kappa, "w_left": road.w_left, "w_right": road.w_right}
         self._interp = None
         if options.road_eval == "interpolant":
             smp = road.sample(options.road_sample_ds_m)
@@ -162,7 +163,7 @@ class RoadOnMesh:
         sw = self.wrap(s)
         if self._interp is not None:
             return np.asarray(self._interp[name](sw.ravel())).reshape(s.shape)
-        return np.asarray(getattr(self.road, name)(sw), dtype=float).reshape(s.shape)
+        return np.asarray(self._exact[name](sw), dtype=float).reshape(s.shape)
 
     def kappa(self, s: np.ndarray) -> np.ndarray:
         """Curvature, 1/m, left positive."""
@@ -318,7 +319,7 @@ def transcribe(problem: OcpProblem) -> Transcription:
     kappa_c = road.kappa(s_eval)
     wl_c, wr_c = road.w_left(s_eval), road.w_right(s_eval)
     if np.any(wl_c + wr_c <= veh.width_m):
-        raise OcpError(f"road '{getattr(problem.road, 'name', '?')}' is narrower than the car "
+        raise OcpError(f"road '{problem.road.name}' is narrower than the car "
                        f"({veh.width_m} m) somewhere in [{problem.start.s_m}, {problem.s_end_m}] m")
 
     w_half = float(max(np.max(wl_c), np.max(wr_c)))

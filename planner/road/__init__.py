@@ -11,6 +11,8 @@ positive. Enter through :func:`load_road` (a shipped name or a ``.yaml`` /
   definition for both;
 * :mod:`planner.road.frenet` -- :class:`Road`: the Hermite interpolant of the
   centreline, ``(s, d) <-> (x, y)``, wrapping of ``s`` on a closed road;
+* :mod:`planner.road.protocol` -- :class:`RoadLike`, the interface the OCP
+  types against;
 * :mod:`planner.road.segments` -- segment YAML tracks (straights and arcs);
 * :mod:`planner.road.tum_csv` -- TUM racetrack-database CSV tracks;
 * :mod:`planner.road.loader` -- :func:`load_road` and the shipped tracks folder.
@@ -20,6 +22,7 @@ from __future__ import annotations
 from planner.road.footprint import CORNER_SIGNS, corner_offsets
 from planner.road.frenet import NODE_SPACING_M, OPEN_EXTENSION_M, Road, RoadSample
 from planner.road.loader import TRACKS_DIR, load_road, shipped_tracks
+from planner.road.protocol import RoadLike
 from planner.road.segments import (CLOSURE_TOL_DEG, CLOSURE_TOL_M, load_segment_yaml,
                                    road_from_segments, straight_road)
 from planner.road.tum_csv import (CSV_SMOOTHING_RMS_M, CSV_SPLINE_DEGREE, MAX_INNER_WIDTH_OF_RADIUS,
@@ -28,6 +31,6 @@ from planner.road.tum_csv import (CSV_SMOOTHING_RMS_M, CSV_SPLINE_DEGREE, MAX_IN
 __all__ = [
     "CLOSURE_TOL_DEG", "CLOSURE_TOL_M", "CORNER_SIGNS", "CSV_SMOOTHING_RMS_M", "CSV_SPLINE_DEGREE",
     "MAX_INNER_WIDTH_OF_RADIUS", "NODE_SPACING_M", "OPEN_EXTENSION_M", "TRACKS_DIR", "TUM_HEADER",
-    "Road", "RoadSample", "corner_offsets", "load_csv", "load_road", "load_segment_yaml",
+    "Road", "RoadLike", "RoadSample", "corner_offsets", "load_csv", "load_road", "load_segment_yaml",
     "read_tum_csv", "road_from_points", "road_from_segments", "shipped_tracks", "straight_road",
 ]

@@ -498,3 +498,12 @@ def test_cli_main_is_callable(tmp_path, capsys):
     assert main(["track", "--track", "wide_turn", "--out", str(tmp_path / "w.png")]) == 0
     assert "wide_turn" in capsys.readouterr().out
     assert main([]) == 2
+
+
+# ------------------------------------------------------------------ protocol
+
+def test_road_satisfies_the_protocol_the_ocp_uses():
+    from planner.road import RoadLike
+    for road in (load_road("uturn"), load_road("mixed_circuit"), straight_road(10.0, 4.0)):
+        assert isinstance(road, RoadLike)
+    assert not isinstance(object(), RoadLike)
