@@ -80,10 +80,8 @@ class RoadRaster:
         if road.closed:
             # Unwrap s inside each tile around its most on-road node, so the
             # bilinear interpolation never mixes s ~ 0 with s ~ length.
-            L = road.length_m
-            flat_e = ne.reshape(n, -1)
-            ref = ns.reshape(n, -1)[np.arange(n), np.argmax(flat_e, axis=1)]
-            ns = ref[:, None, None] + (np.mod(ns - ref[:, None, None] + 0.5 * L, L) - 0.5 * L)
+            ref = ns.reshape(n, -1)[np.arange(n), np.argmax(ne.reshape(n, -1), axis=1)]
+            ns = road.unwrap_progress(ns, ref[:, None, None])
         self._stride = T + 1
         size = (T + 1) * (T + 1)
         pad = np.zeros(size)
