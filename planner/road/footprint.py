@@ -89,9 +89,10 @@ def footprint_corners_frenet(road: Road, x, y, psi, length_m: float, width_m: fl
     heading psi [rad]; arrays of shape (..., 4).
 
     ``s_hint`` [m] is the car's approximate s; without it the CoG is
-    projected first and serves as the hint for its corners (see
-    :meth:`planner.road.Road.to_frenet`), with a window of the car's
-    half-diagonal plus :data:`CORNER_HINT_SLACK_M`."""
+    projected first and serves as the hint for its corners, with a window
+    of the car's half-diagonal plus :data:`CORNER_HINT_SLACK_M`. As in
+    :meth:`planner.road.Road.to_frenet`, the hint only settles near-ties: a
+    corner is always projected onto the nearest part of the road."""
     x, y, psi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, psi)))
     if s_hint is None:
         s_hint, _ = road.to_frenet(x, y)

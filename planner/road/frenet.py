@@ -16,7 +16,8 @@ tangent and the normal along which ``d`` is measured is perpendicular to it;
 ``(s, d) -> (x, y)`` and the projection ``(x, y) -> (s, d)`` (a nearby node
 from a lookup grid, then Newton steps on ``(p - c(s)) . c'(s) = 0``), so the
 round trip is exact to the Newton tolerance (about 1e-12 m in practice), far
-below the 1 mm the planner needs.
+below the 1 mm the planner needs. The projection returns the nearest foot
+point; a hint only settles near-ties (see :meth:`Road.to_frenet`).
 
 An open road is extended by :data:`OPEN_EXTENSION_M` of straight road before
 its start and after its end (and beyond that, by a straight line without
@@ -48,6 +49,9 @@ _NEWTON_TOL_M = 1e-7
 _NEWTON_MAX_STEP_M = 4.0
 _HINT_WINDOW_M = 10.0
 _HINT_STRIDE_M = 1.0
+_HINT_TIE_M = 0.5            # a hinted foot point may be this much farther [m] ...
+_HINT_TIE_SHARE = 0.05       # ... or this share of the nearest distance, if larger
+_HINT_FOOT_TOL_M = 1e-6      # a hinted foot point must be this close to a true one [m]
 _GRID_CELL_M = 1.0
 _GRID_MARGIN_M = 5.0
 _GRID_MAX_CELLS = 4_000_000
@@ -144,6 +148,7 @@ class Road:
         else:
             self._k01 = np.ascontiguousarray(kappa_interval_1pm, dtype=float).reshape(n, 2)
         self._stride = max(1, int(round(_HINT_STRIDE_M / float(np.median(hi)))))
+        self._stride_m = self._stride * float(hi.max())
         self._turn = float(self._thn[-1] - self._thn[0]) if self.closed else 0.0
         self._cxy = self._hermite_coefficients()
         self._kdtree = None
@@ -349,9 +354,10 @@ class Road:
             _, idx[miss] = self._tree().query(np.column_stack([x[miss], y[miss]]), workers=-1)
         return idx
 
-    def _window_nearest_node(self, x, y, hint, window_m: float) -> np.ndarray:
+    def _window_nearest_node(self, x, y, hint, window_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Index of the nearest node to (x, y) among nodes every
-        ``_HINT_STRIDE_M`` within +/- window_m of the stations ``hint``."""
+        ``_HINT_STRIDE_M`` within +/- window_m of the stations ``hint``, and
+        its distance [m]."""
         n, stride = self._n, self._stride
         k = max(1, int(math.ceil(window_m / _HINT_STRIDE_M)))
         offsets = np.arange(-k, k + 1) * stride
@@ -361,7 +367,37 @@ class Road:
         else:
             cand = np.clip(base[..., None] + offsets, 0, n)
         dist2 = (self._xn[cand] - x[..., None]) ** 2 + (self._yn[cand] - y[..., None]) ** 2
-        return np.take_along_axis(cand, np.argmin(dist2, axis=-1)[..., None], axis=-1)[..., 0]
+        best = np.argmin(dist2, axis=-1)[..., None]
+        return (np.take_along_axis(cand, best, axis=-1)[..., 0],
+                np.sqrt(np.take_along_axis(dist2, best, axis=-1)[..., 0]))
+
+    def _settle_near_ties(self, x, y, s, d, hint, window_m: float):
+        """(s, d) [m] of points (x, y) [m] whose nearest foot point (s, d) lies
+        more than window_m [m] from the stations ``hint``: replaced by the foot
+        point near the hint where that one is about as near (see
+        :meth:`to_frenet`). 1-D arrays; s and d are modified in place."""
+        near, node_dist = self._window_nearest_node(x, y, hint, window_m)
+        dist = np.abs(d)
+        slack = np.maximum(_HINT_TIE_M, _HINT_TIE_SHARE * dist)
+        # Every centreline point in the window is within half a stride (in s)
+        # of a sampled node, so it is at least node_dist - stride / 2 away:
+        # Newton runs only where the hinted part of the road can be near.
+        maybe = node_dist <= dist + slack + 0.5 * self._stride_m
+        if not self.closed:
+            maybe |= (near == 0) | (near == self._n)          # the unbounded end straights
+        maybe = np.flatnonzero(maybe)
+        if maybe.size == 0:
+            return s, d
+        xm, ym = x[maybe], y[maybe]
+        s_h, d_h = self._newton(xm, ym, self._start_stations(near[maybe], xm, ym))
+        # Distance to the hinted centreline point, and how far that point is
+        # from the foot of the normal (Newton may not reach it in its steps).
+        cx, cy = self.xy(s_h)
+        off = np.hypot(xm - cx, ym - cy)
+        slip = np.sqrt(np.maximum(off * off - d_h * d_h, 0.0))
+        tie = (off <= dist[maybe] + slack[maybe]) & (slip <= _HINT_FOOT_TOL_M)
+        s[maybe[tie]], d[maybe[tie]] = s_h[tie], d_h[tie]
+        return s, d
 
     def _newton(self, x: np.ndarray, y: np.ndarray, s: np.ndarray):
         """Newton iteration on (p - c(s)) . c'(s) = 0 from stations s; points
@@ -394,16 +430,38 @@ class Road:
                 break
         return s.reshape(shape), d.reshape(shape)
 
+    def _start_stations(self, idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Newton start [m] for points (x, y) [m] near node idx: the node's
+        station, or on an open road, for the end nodes, the station along the
+        end straight (beyond the node range the road is a straight line)."""
+        s = self._sn[idx]
+        if not self.closed:
+            for end in (0, self._n):
+                at = idx == end
+                if np.any(at):
+                    th = self._thn[end]
+                    along = (x - self._xn[end]) * np.cos(th) + (y - self._yn[end]) * np.sin(th)
+                    s = np.where(at, self._sn[end] + along, s)
+        return s
+
     def to_frenet(self, x, y, s_hint=None, *, hint_window_m: float = _HINT_WINDOW_M):
         """Project points (x, y) [m] onto the centreline: (s, d) [m].
 
-        Vectorised over any array shape. Without ``s_hint``: the globally
-        nearest centreline point (a node near it from a lookup grid or k-d
-        tree, then Newton steps). With ``s_hint`` (broadcastable to x): where
-        the global nearest node is more than ``hint_window_m`` [m] from the
-        hint, the nearest node within +/- hint_window_m of the hint is used
-        instead; this picks the right branch on a track that passes close
-        to itself, at almost no cost when the hint agrees.
+        Vectorised over any array shape. The answer is the nearest foot
+        point on the centreline (a node near the globally nearest one from a
+        lookup grid or k-d tree, then Newton steps), so ``|d|`` is the
+        distance to the centreline.
+
+        ``s_hint`` [m] (broadcastable to x) only settles near-ties, where the
+        track passes close to itself (a hairpin, the seam of a loop, an open
+        road's extensions): if the global foot point lies more than
+        ``hint_window_m`` [m] (in s) from the hint, the nearest node within
+        +/- ``hint_window_m`` of the hint gives a second foot point, which is
+        returned instead when its distance exceeds the global one by at most
+        ``max(0.5 m, 5 %)`` of the global distance. A hint never overrides a
+        clearly closer part of the road, so a wrong hint cannot move a point
+        that lies on the road onto another part of the track; where the hint
+        agrees, it costs nothing.
 
         The Newton steps solve ``(p - c(s)) . c'(s) = 0`` on the same
         interpolant as :meth:`to_cartesian`, so ``to_frenet(to_cartesian(s,
@@ -413,25 +471,14 @@ class Road:
         centreline than its local radius of curvature (true on the road).
         """
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        n = self._n
         idx = self._nearest_node(x, y)
+        s, d = self._newton(x, y, self._start_stations(idx, x, y))
         if s_hint is not None:
             hint = np.broadcast_to(np.asarray(s_hint, dtype=float), x.shape)
-            gap = self.unwrap_progress(self._sn[idx], hint) - hint
-            far = np.abs(gap) > hint_window_m
+            far = np.abs(self.unwrap_progress(self._sn[idx], hint) - hint) > hint_window_m
             if np.any(far):
-                idx = idx.copy()
-                idx[far] = self._window_nearest_node(x[far], y[far], hint[far], hint_window_m)
-        s = self._sn[idx]
-        if not self.closed:
-            # Beyond the end nodes the road is a straight line: start there.
-            for end in (0, n):
-                at = idx == end
-                if np.any(at):
-                    th = self._thn[end]
-                    along = (x - self._xn[end]) * np.cos(th) + (y - self._yn[end]) * np.sin(th)
-                    s = np.where(at, self._sn[end] + along, s)
-        s, d = self._newton(x, y, s)
+                s[far], d[far] = self._settle_near_ties(x[far], y[far], s[far], d[far], hint[far],
+                                                        hint_window_m)
         return self.wrap_s(s), d
 
     # ------------------------------------------------------------- footprint

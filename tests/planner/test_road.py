@@ -245,6 +245,52 @@ def test_hint_picks_the_right_branch():
     assert not road.on_road(s_hint, d_hint)[0]
 
 
+def test_hint_does_not_override_a_clearly_nearer_branch():
+    """The same hairpin: a point 4.6 m left of the first leg is 3.4 m from the
+    second leg's centreline, 1.2 m nearer (beyond the 0.5 m tie tolerance),
+    so the nearest foot point wins over the hint."""
+    road = road_from_segments("hairpin", [{"straight": {"length_m": 40}},
+                                          {"arc": {"radius_m": 4, "angle_deg": 180, "direction": "left"}},
+                                          {"straight": {"length_m": 40}}],
+                              closed=False, width_left_m=3.5, width_right_m=3.5)
+    x, y = road.to_cartesian(np.array([20.0]), np.array([4.6]))
+    s, d = road.to_frenet(x, y, s_hint=np.array([19.0]))
+    assert s[0] > 40.0 and d[0] == pytest.approx(3.4, abs=1e-7)
+
+
+def _parallel_straights() -> Road:
+    """Closed track whose start lies in the middle of a 100 m straight that
+    runs 25 m from the opposite straight (two 180 deg arcs of R 12.5 m),
+    8 m wide: the bottom straight is y = 0, x = s (s near 0), the top one
+    y = 25, x = 50 - (s - 50 - 12.5 pi)."""
+    return road_from_segments("parallel", [{"straight": {"length_m": 50}},
+                                           {"arc": {"radius_m": 12.5, "angle_deg": 180, "direction": "left"}},
+                                           {"straight": {"length_m": 100}},
+                                           {"arc": {"radius_m": 12.5, "angle_deg": 180, "direction": "left"}},
+                                           {"straight": {"length_m": 50}}],
+                              closed=True, width_left_m=4.0, width_right_m=4.0)
+
+
+def test_hint_from_the_opposite_straight_is_ignored():
+    """A point on one straight with a hint taken from the straight 25 m away
+    projects onto its own straight (before the fix: d = +25.23 m)."""
+    road = _parallel_straights()
+    top0 = 50.0 + 12.5 * math.pi                          # start of the top straight
+    x, y = road.to_cartesian(np.array([30.0]), np.array([-0.23]))
+    s, d = road.to_frenet(x, y, s_hint=np.array([top0 + 20.0]))     # the point opposite
+    assert s[0] == pytest.approx(30.0, abs=1e-9) and d[0] == pytest.approx(-0.23, abs=1e-9)
+    # Everywhere across both straights, hints from the other one.
+    xs = np.linspace(-45.0, 45.0, 31)[:, None]
+    ds = np.linspace(-3.9, 3.9, 9)[None, :]
+    s_bot = np.mod(xs + 0.0 * ds, road.length_m)
+    s_top = top0 + 50.0 - xs + 0.0 * ds
+    for s_true, s_other in ((s_bot, s_top), (s_top, s_bot)):
+        px, py = road.to_cartesian(s_true, ds + 0.0 * xs)
+        s2, d2 = road.to_frenet(px, py, s_hint=s_other)
+        assert np.allclose(road.unwrap_progress(s2, s_true), s_true, atol=1e-9)
+        assert np.allclose(d2, ds + 0.0 * xs, atol=1e-9)
+
+
 def test_wrap_and_unwrap_progress():
     road = load_road("mixed_circuit")
     L = road.length_m
@@ -272,6 +318,28 @@ def test_car_on_centreline_is_on_road():
         x, y = road.xy(s)
         assert np.all(road.footprint_on_road(x, y, road.theta(s), CAR_L, CAR_W))
         assert np.all(road.footprint_on_road(x, y, road.theta(s), CAR_L, CAR_W, s_hint=s))
+
+
+def test_lap_started_on_a_straight_stays_on_it_across_the_seam():
+    """The first metres of a lap (and the last ones before the line) on the
+    parallel-straights track, with hints on both sides of the seam and from
+    the opposite straight: every point projects onto its own straight and a
+    centred car is on the road."""
+    road = _parallel_straights()
+    L = road.length_m
+    s_true = np.linspace(-3.0, 12.0, 31)                  # unwrapped: just before and after the line
+    x, y = road.to_cartesian(s_true, np.zeros_like(s_true))
+    psi = road.theta(s_true)
+    assert np.allclose(y, 0.0, atol=1e-9) and np.allclose(x, s_true, atol=1e-9)
+    for hint in (0.0, 0.5, 2.0, -1.0, L - 1.0, L - 1e-9, L, L + 1.0, 50.0 + 12.5 * math.pi + 45.0):
+        h = np.full_like(s_true, hint)
+        s2, d2 = road.to_frenet(x, y, s_hint=h)
+        assert np.all((s2 >= 0.0) & (s2 < L))
+        assert np.allclose(road.unwrap_progress(s2, s_true), s_true, atol=1e-9), hint
+        assert np.allclose(d2, 0.0, atol=1e-9), hint
+        assert np.all(road.footprint_on_road(x, y, psi, CAR_L, CAR_W, s_hint=h)), hint
+        _, d_corners = road.footprint_corners_frenet(x, y, psi, CAR_L, CAR_W, s_hint=h)
+        assert np.allclose(np.abs(d_corners), CAR_W / 2, atol=1e-9), hint
 
 
 @pytest.mark.parametrize("side", [+1.0, -1.0])
