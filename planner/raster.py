@@ -6,9 +6,16 @@ slow. :class:`RoadRaster` samples the exact Frenet coordinates ``s``, ``d``
 and the signed edge distance ``e`` (positive inside the road) once, on a
 regular grid of nodes covering the road, and interpolates them bilinearly.
 ``e`` is piecewise linear in ``d`` and ``d`` is smooth on the road, so the
-interpolation error on the road is of order ``cell^2 / (8 R)`` (millimetres
-for a 0.5 m cell and R >= 10 m); the planner keeps a small margin on top and
-the chosen plan is re-checked with the exact rule.
+interpolation error of ``d`` and, near the edges, of ``e`` is at most about
+``cell^2 / (8 R)``, R the distance to the centre of curvature (millimetres
+for a 0.5 m cell and R >= 10 m; derived and checked in
+``tests/planner/test_raster.py``); along the centreline, where ``e`` has a
+ridge, the raster's ``e`` is lower than the exact one (on the safe side).
+``s`` has an error of the same order where the curvature is smooth, but
+across a straight/arc junction of a segment track its gradient jumps, and
+there its error reaches a few centimetres (up to ``cell sqrt(2) / 4 * (g -
+1)``, ``g = 1 / (1 - kappa d)``). The planner keeps a small margin on top
+and the chosen plan is re-checked with the exact rule.
 
 The grid is stored as square tiles (only tiles near the road exist), so a
 long circuit costs memory in proportion to its length, not its bounding box.
