@@ -149,7 +149,8 @@ def test_frenet_is_vectorised_over_shapes():
 def test_hint_picks_the_right_branch():
     """A hairpin whose legs are 8 m apart with 1 m of ground between their
     edges: a footprint corner poking 0.7 m off the first leg into that gap is
-    nearer to the second leg's centreline (and would look on-road there)."""
+    nearer to the second leg's centreline (and would look on-road there); the
+    hint settles this near-tie (0.4 m apart) for the first leg."""
     road = road_from_segments("hairpin", [{"straight": {"length_m": 40}},
                                           {"arc": {"radius_m": 4, "angle_deg": 180, "direction": "left"}},
                                           {"straight": {"length_m": 40}}],
@@ -160,16 +161,9 @@ def test_hint_picks_the_right_branch():
     s_hint, d_hint = road.to_frenet(x, y, s_hint=np.array([19.0]))
     assert s_hint[0] == pytest.approx(20.0, abs=1e-7) and d_hint[0] == pytest.approx(4.2, abs=1e-7)
     assert not road.on_road(s_hint, d_hint)[0]
-
-
-def test_hint_does_not_override_a_clearly_nearer_branch():
-    """The same hairpin: a point 4.6 m left of the first leg is 3.4 m from the
-    second leg's centreline, 1.2 m nearer (beyond the 0.5 m tie tolerance),
-    so the nearest foot point wins over the hint."""
-    road = road_from_segments("hairpin", [{"straight": {"length_m": 40}},
-                                          {"arc": {"radius_m": 4, "angle_deg": 180, "direction": "left"}},
-                                          {"straight": {"length_m": 40}}],
-                              closed=False, width_left_m=3.5, width_right_m=3.5)
+    # 0.4 m deeper into the gap the point is 4.6 m from the first leg and
+    # 3.4 m from the second, 1.2 m nearer (beyond the 0.5 m tie tolerance):
+    # the nearest foot point wins over the hint.
     x, y = road.to_cartesian(np.array([20.0]), np.array([4.6]))
     s, d = road.to_frenet(x, y, s_hint=np.array([19.0]))
     assert s[0] > 40.0 and d[0] == pytest.approx(3.4, abs=1e-7)
