@@ -458,10 +458,11 @@ class Road:
         ``hint_window_m`` [m] (in s) from the hint, the nearest node within
         +/- ``hint_window_m`` of the hint gives a second foot point, which is
         returned instead when its distance exceeds the global one by at most
-        ``max(0.5 m, 5 %)`` of the global distance. A hint never overrides a
-        clearly closer part of the road, so a wrong hint cannot move a point
-        that lies on the road onto another part of the track; where the hint
-        agrees, it costs nothing.
+        ``max(0.5 m, 5 %)`` of the global distance (and Newton really reached
+        the foot of the normal there). A hint never overrides a clearly
+        closer part of the road: a wrong hint can move a point only onto a
+        part of the track about as near as the nearest one. Where the hint
+        agrees with the nearest foot point, it costs nothing.
 
         The Newton steps solve ``(p - c(s)) . c'(s) = 0`` on the same
         interpolant as :meth:`to_cartesian`, so ``to_frenet(to_cartesian(s,
