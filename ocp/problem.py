@@ -2,7 +2,7 @@
 
 An :class:`OcpProblem` names everything the optimum depends on: the car and
 the surface (YAML data of :mod:`esm.params`), the road (a
-:class:`planner.road.Road` or anything with its interface), the start state
+:class:`planner.road.Road` or any :class:`planner.road.RoadLike`), the start state
 in road coordinates, the arc length to reach, the mesh size, the cost
 weights and the transcription/Ipopt options. :func:`ocp.optimize.solve`
 turns it into an :class:`ocp.result.OcpResult`; :meth:`OcpProblem.to_dict`
@@ -23,6 +23,7 @@ from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, sche
 from esm.common.errors import ConfigError
 from esm.params import Surface, Vehicle, load_surface, load_vehicle
 from ocp.errors import OcpError
+from planner.road import RoadLike
 
 
 class SpatialState(enum.IntEnum):
@@ -178,7 +179,7 @@ class OcpProblem:
 
     Attributes:
         vehicle, surface: car and road surface.
-        road: the road (a :class:`planner.road.Road` or the same interface).
+        road: the road (a :class:`planner.road.Road` or any :class:`planner.road.RoadLike`).
         start: start state in road coordinates.
         s_end_m: arc length to reach, m (for a closed road at most one lap
             beyond ``start.s_m``).
@@ -190,7 +191,7 @@ class OcpProblem:
 
     vehicle: Vehicle
     surface: Surface
-    road: Any
+    road: RoadLike
     start: StartState
     s_end_m: float
     n_intervals: int
@@ -213,9 +214,8 @@ class OcpProblem:
         return {
             "vehicle": self.vehicle.to_dict(),
             "surface": self.surface.to_dict(),
-            "road": {"name": getattr(road, "name", "?"), "closed": bool(getattr(road, "closed", False)),
-                     "length_m": float(road.length_m),
-                     "finish_s_m": float(getattr(road, "finish_s_m", road.length_m))},
+            "road": {"name": road.name, "closed": bool(road.closed), "length_m": float(road.length_m),
+                     "finish_s_m": float(road.finish_s_m)},
             "start": dataclasses.asdict(self.start),
             "s_end_m": float(self.s_end_m),
             "n_intervals": int(self.n_intervals),
@@ -230,7 +230,7 @@ def default_mesh_size(length_m: float, ds_m: float = 1.0) -> int:
     return max(10, int(math.ceil(length_m / ds_m)))
 
 
-def scenario_problem(road: Any, *, v0_mps: float | None = None, n_intervals: int | None = None,
+def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals: int | None = None,
                      vehicle: str | Path | Vehicle = "reference_car",
                      surface: str | Path | Surface = "gravel",
                      settings: OcpSettings | None = None, s0_m: float = 0.0) -> OcpProblem:
@@ -245,10 +245,10 @@ def scenario_problem(road: Any, *, v0_mps: float | None = None, n_intervals: int
         OcpError: ``s0_m`` not a finite arc length on the road (before the
             finish line of an open road; within one lap of a closed one).
     """
-    closed = bool(getattr(road, "closed", False))
+    closed = bool(road.closed)
     if v0_mps is None:
         v0_mps = DEFAULT_V0_CLOSED_MPS if closed else DEFAULT_V0_OPEN_MPS
-    s_finish = float(road.length_m) if closed else float(getattr(road, "finish_s_m", road.length_m))
+    s_finish = float(road.length_m) if closed else float(road.finish_s_m)
     s0 = float(s0_m)
     if not (math.isfinite(s0) and 0.0 <= s0 < (road.length_m if closed else s_finish)):
         raise OcpError(f"s0 = {s0_m} m: the start must lie on the road, in [0, "

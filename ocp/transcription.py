@@ -16,18 +16,13 @@ and the time to the end is ``T = ∫ dt/ds ds`` (Radau/Legendre quadrature of
 the collocation polynomial).
 
 Road rule: all four footprint corners ``(a, b) = (±length/2, ±width/2)`` in
-the body frame must have ``-w_right(s) <= d_corner <= w_left(s)``. The corner
-offset is computed in the *osculating circle* of the road at the CoG's
-``s``: with ``dx = a cos xi - b sin xi`` (along the road) and
-``dy = n + a sin xi + b cos xi`` (across it),
-
-    d_corner = (2 dy - kappa (dx^2 + dy^2)) / (1 + sqrt((1 - kappa dy)^2 + (kappa dx)^2))
-
-which is exact on straights and circular arcs (it reduces to ``dy`` for
-``kappa = 0``) and approximate only where the curvature changes within the
-car's half-length; the widths are taken at the CoG's ``s``. This is tighter
-than the small-curvature form ``d = dy``, which is off by about
-``dx^2 kappa / 2`` (17 cm on a 15 m arc).
+the body frame must have ``-w_right(s) <= d_corner <= w_left(s)``, with the
+widths taken at the CoG's ``s``. The corner offsets ``d_corner`` are those of
+the planner's footprint rule, computed in closed form in the *osculating
+circle* of the road at the CoG's ``s``
+(:func:`planner.road.footprint.corner_offsets`: exact on straights and
+circular arcs, approximate only where the curvature changes within the car's
+half-length).
 
 Curvature and widths enter at the collocation points only, whose ``s`` are
 fixed by the mesh, so they are numbers evaluated from the road (exactly,
@@ -44,22 +39,21 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
-from ocp.problem import LoadIndex, OcpProblem, SpatialInput, SpatialState
+from ocp.problem import LoadIndex, OcpOptions, OcpProblem, SpatialInput, SpatialState
+from planner.road import RoadLike
+from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
 
 NX = len(SpatialState)
 NU = len(SpatialInput)
 NZ = len(LoadIndex)
-#: Corners of the footprint as (longitudinal, lateral) signs.
-CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
 #: Share of an interval by which the right-end collocation point is moved
 #: inside the interval when the road is evaluated there (left limit at a break).
 _INSIDE = 1e-7
@@ -105,22 +99,6 @@ def collocation(scheme: str, degree: int) -> Collocation:
     return Collocation(tau, C, D, B)
 
 
-def corner_offsets(n: Any, xi: Any, kappa: Any, length_m: float, width_m: float, ops: Any = np) -> list[Any]:
-    """Lateral offsets (m) of the four footprint corners, ordered as
-    :data:`CORNER_SIGNS`, in the osculating circle of the road (module doc).
-
-    Works on numpy arrays (``ops=np``) and CasADi symbols (``ops=ca``).
-    """
-    out = []
-    for sa, sb in CORNER_SIGNS:
-        a, b = sa * length_m / 2.0, sb * width_m / 2.0
-        dx = a * ops.cos(xi) - b * ops.sin(xi)
-        dy = n + a * ops.sin(xi) + b * ops.cos(xi)
-        q = dx * dx + dy * dy
-        out.append((2.0 * dy - kappa * q) / (1.0 + ops.sqrt((1.0 - kappa * dy) ** 2 + (kappa * dx) ** 2)))
-    return out
-
-
 def point_function(problem: OcpProblem) -> ca.Function:
     """CasADi function of one collocation point:
     ``(x[NX], u[NU], z[NZ], kappa) -> (dx_ds[NX], dt_ds, load_res[NZ], corners[4], course)``.
@@ -158,10 +136,11 @@ def point_function(problem: OcpProblem) -> ca.Function:
 class RoadOnMesh:
     """The road evaluated where the transcription needs it (closed roads wrap)."""
 
-    def __init__(self, road: Any, options: Any) -> None:
+    def __init__(self, road: RoadLike, options: OcpOptions) -> None:
         self.road = road
-        self.closed = bool(getattr(road, "closed", False))
+        self.closed = bool(road.closed)
         self.length_m = float(road.length_m)
+        self._exact = {"kappa": road.kappa, "w_left": road.w_left, "w_right": road.w_right}
         self._interp = None
         if options.road_eval == "interpolant":
             smp = road.sample(options.road_sample_ds_m)
@@ -184,7 +163,7 @@ class RoadOnMesh:
         sw = self.wrap(s)
         if self._interp is not None:
             return np.asarray(self._interp[name](sw.ravel())).reshape(s.shape)
-        return np.asarray(getattr(self.road, name)(sw), dtype=float).reshape(s.shape)
+        return np.asarray(self._exact[name](sw), dtype=float).reshape(s.shape)
 
     def kappa(self, s: np.ndarray) -> np.ndarray:
         """Curvature, 1/m, left positive."""
@@ -340,7 +319,7 @@ def transcribe(problem: OcpProblem) -> Transcription:
     kappa_c = road.kappa(s_eval)
     wl_c, wr_c = road.w_left(s_eval), road.w_right(s_eval)
     if np.any(wl_c + wr_c <= veh.width_m):
-        raise OcpError(f"road '{getattr(problem.road, 'name', '?')}' is narrower than the car "
+        raise OcpError(f"road '{problem.road.name}' is narrower than the car "
                        f"({veh.width_m} m) somewhere in [{problem.start.s_m}, {problem.s_end_m}] m")
 
     w_half = float(max(np.max(wl_c), np.max(wr_c)))

@@ -47,6 +47,7 @@ from esm.model import dynamics, kinematics, linear_dynamics, linear_tyre
 from esm.params import Surface, Vehicle
 from esm.simulate import rk4_step
 from planner.config import PlannerConfig
+from planner.road.footprint import footprint_corners_xy
 from planner.transient import TransientModel
 
 log = logging.getLogger(__name__)
@@ -203,9 +204,6 @@ class PrimitiveLibrary:
             D, L = np.meshgrid(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, p.transient_n_delta),
                                np.linspace(vehicle.lam_min, vehicle.lam_max, p.transient_n_lam), indexing="ij")
             self._transient_targets = (D.ravel(), L.ravel())
-        half_l, half_w = 0.5 * vehicle.length_m, 0.5 * vehicle.width_m
-        self._corner_a = np.array([half_l, half_l, -half_l, -half_l])
-        self._corner_b = np.array([half_w, -half_w, -half_w, half_w])
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -446,9 +444,7 @@ class PrimitiveLibrary:
         C = X.shape[0]
         if C == 0:
             return np.zeros(0), np.zeros(0)
-        cp, sp = np.cos(psi)[..., None], np.sin(psi)[..., None]
-        cx = X[..., None] + self._corner_a * cp - self._corner_b * sp              # (C, M+1, 4)
-        cy = Y[..., None] + self._corner_a * sp + self._corner_b * cp
+        cx, cy = footprint_corners_xy(X, Y, psi, self.vehicle.length_m, self.vehicle.width_m)   # (C, M+1, 4)
         st = self.check_stride
         idx = np.arange(len(self.check_idx))[:, None] * st + np.arange(st + 1)     # (K, st+1)
         px, py = cx[:, idx], cy[:, idx]                                           # (C, K, st+1, 4)

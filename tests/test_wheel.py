@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.tracks_location import shipped_tracks_dir
+from planner.road.loader import shipped_tracks_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("esm", "planner", "ocp")
