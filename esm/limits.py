@@ -41,21 +41,48 @@ def longitudinal_limits(vehicle: Vehicle, surface: Surface, samples: int = 4001)
     return LongitudinalLimits(float(a[i_max]), float(-a[i_min]), float(lam[i_max]), float(lam[i_min]))
 
 
+def traction_pass(v_limit_mps: np.ndarray, step_m, accel_mps2: float) -> np.ndarray:
+    """Forward pass: the fastest profile (m/s) under the cap ``v_limit_mps``
+    that speeds up by at most ``accel_mps2`` (positive) from one station to
+    the next, the first speed kept as given.
+
+    ``step_m``: distance between consecutive stations (m), one per interval
+    or a single number for evenly spaced stations.
+    """
+    v = np.array(v_limit_mps, dtype=float)
+    h = np.broadcast_to(np.asarray(step_m, dtype=float), (max(len(v) - 1, 0),))
+    for i in range(1, len(v)):
+        v[i] = min(v[i], np.sqrt(v[i - 1] ** 2 + 2.0 * accel_mps2 * h[i - 1]))
+    return v
+
+
+def braking_pass(v_limit_mps: np.ndarray, step_m, brake_mps2: float, *, hold_start: bool = False) -> np.ndarray:
+    """Backward pass: the fastest profile (m/s) under the cap ``v_limit_mps``
+    that slows down by at most ``brake_mps2`` (positive) from one station to
+    the next, i.e. ``v[i] <= sqrt(v[i+1]^2 + 2 b h_i)``; the last speed kept.
+    With ``hold_start`` the first speed is kept too.
+
+    ``step_m`` as for :func:`traction_pass`.
+    """
+    v = np.array(v_limit_mps, dtype=float)
+    h = np.broadcast_to(np.asarray(step_m, dtype=float), (max(len(v) - 1, 0),))
+    stop = 0 if hold_start else -1
+    for i in range(len(v) - 2, stop, -1):
+        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * brake_mps2 * h[i]))
+    return v
+
+
 def traction_braking_passes(s_m: np.ndarray, v_limit_mps: np.ndarray, v_start_mps: float,
                             accel_mps2: float, brake_mps2: float, *, hold_start: bool) -> np.ndarray:
     """Fastest speed profile (m/s) under a speed cap along increasing stations.
 
     Starts at ``v_start_mps``, then a forward pass limits speeding up to
     ``accel_mps2`` and a backward pass limits slowing down to ``brake_mps2``
-    (both positive). With ``hold_start`` the start speed is kept as given
-    (it is the car's state); otherwise the backward pass may lower it too.
+    (both positive; :func:`traction_pass`, :func:`braking_pass`). With
+    ``hold_start`` the start speed is kept as given (it is the car's state);
+    otherwise the backward pass may lower it too.
     """
     v = np.array(v_limit_mps, dtype=float)
     v[0] = v_start_mps
     h = np.diff(np.asarray(s_m, dtype=float))
-    for i in range(1, len(v)):
-        v[i] = min(v[i], np.sqrt(v[i - 1] ** 2 + 2.0 * accel_mps2 * h[i - 1]))
-    stop = 0 if hold_start else -1
-    for i in range(len(v) - 2, stop, -1):
-        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * brake_mps2 * h[i]))
-    return v
+    return braking_pass(traction_pass(v, h, accel_mps2), h, brake_mps2, hold_start=hold_start)

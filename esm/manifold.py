@@ -185,6 +185,19 @@ class Manifold:
         return (float(self.delta_rad[sel].min()), float(self.delta_rad[sel].max()),
                 float(self.lam[sel].min()), float(self.lam[sel].max()))
 
+    def steady_top_speed(self, beta_max_rad: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Top steady-state speed per circle: ``(radii_m, v_top_mps)``, both
+        increasing arrays. ``radii_m`` are the built |radii| [m] that hold an
+        equilibrium with ``|beta| <= beta_max_rad`` [rad]; ``v_top_mps`` is
+        the fastest of them [m/s], as a running maximum over the radius (a
+        wider circle is never slower)."""
+        R = np.abs(self.R_m)
+        radii = np.unique(np.round(R, 6))
+        ok = np.abs(self.beta_rad) <= beta_max_rad
+        vtop = np.array([self.v_mps[(np.abs(R - x) < 1e-5) & ok].max(initial=0.0) for x in radii])
+        keep = vtop > 0
+        return radii[keep], np.maximum.accumulate(vtop[keep])
+
     def metadata(self) -> dict:
         return {
             "format_version": FORMAT_VERSION,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from esm.limits import braking_pass
 from esm.manifold import Manifold
 from planner.road import OPEN_EXTENSION_M, Road
 
@@ -41,17 +42,6 @@ class TopSpeedBound:
     def distance(self, s_m: np.ndarray, v_mps: np.ndarray, k_rem: int) -> np.ndarray:
         """Bound [m] with ``k_rem`` primitives to go."""
         return top_speed_distance_m(np.asarray(v_mps, dtype=float), k_rem * self.Ts, self.a, self.v_max)
-
-
-def steady_top_speed(manifold: Manifold, beta_max_rad: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-    """Largest ESM speed [m/s] per radius [m] (both as increasing arrays),
-    over the equilibria with ``|beta| <= beta_max_rad``."""
-    R = np.abs(manifold.R_m)
-    radii = np.unique(np.round(R, 6))
-    ok = np.abs(manifold.beta_rad) <= beta_max_rad
-    vtop = np.array([manifold.v_mps[(np.abs(R - x) < 1e-5) & ok].max(initial=0.0) for x in radii])
-    keep = vtop > 0
-    return radii[keep], np.maximum.accumulate(vtop[keep])
 
 
 class EnvelopeBound:
@@ -79,26 +69,26 @@ class EnvelopeBound:
             s = np.arange(-L, 2 * L + ds_m, ds_m)        # three laps: wrap-safe passes
         else:
             s = np.arange(-OPEN_EXTENSION_M, L + OPEN_EXTENSION_M + ds_m, ds_m)
-        kap = np.abs(road.kappa(road.wrap_s(s) if road.closed else s))
+        sw = road.wrap_s(s)
+        kap = np.abs(road.kappa(sw))
         n = max(1, int(round(window_m / ds_m)))
         kern = np.ones(2 * n + 1) / (2 * n + 1)
         ksm = np.convolve(np.pad(kap, n, mode="edge"), kern, mode="valid")
-        width = (road.w_left(road.wrap_s(s)) + road.w_right(road.wrap_s(s))) if road.closed else \
-            (road.w_left(s) + road.w_right(s))
+        width = road.w_left(sw) + road.w_right(sw)
         usable = np.maximum(width - car_width_m, 0.0)
         with np.errstate(divide="ignore"):
             R_eff = np.where(ksm > 1e-9, 1.0 / np.maximum(ksm, 1e-9), np.inf) + width_share * usable
-        radii, vtop = steady_top_speed(manifold, beta_max_rad)
+        radii, vtop = manifold.steady_top_speed(beta_max_rad)
         # Beyond the largest radius: constant lateral acceleration of the last one.
         a_lat = vtop[-1] ** 2 / radii[-1]
         v_cap = np.where(R_eff <= radii[-1], np.interp(R_eff, radii, vtop),
                          np.sqrt(a_lat * np.minimum(R_eff, 1e9)))
         v_cap = np.minimum(v_cap, v_max_mps)
         # Backward pass: braking limit ahead of slow corners.
-        v_env = v_cap.copy()
-        for i in range(len(s) - 2, -1, -1):
-            v_env[i] = min(v_env[i], np.sqrt(v_env[i + 1] ** 2 + 2.0 * brake_mps2 * ds_m))
+        v_env = braking_pass(v_cap, ds_m, brake_mps2)
         self._s = s
+        #: Corner-speed cap [m/s] at the table stations, before the braking pass.
+        self.v_cap = v_cap
         self.v_env = v_env
         # Tabulate D(s, v, k) by integrating the bounded motion.
         v_grid = np.arange(0.0, v_max_mps + dv_mps, dv_mps)

@@ -1,9 +1,11 @@
 """Quasi-steady-state (QSS) lap-time estimate: a sanity figure, not a planner.
 
 The speed limit at each station is the fastest ESM equilibrium on a circle of
-the centreline's radius there (straights: the top speed). A forward pass
-limits acceleration to the model's traction limit and a backward pass limits
-deceleration to its braking limit (:func:`esm.limits.longitudinal_limits`).
+the centreline's radius there (:meth:`esm.manifold.Manifold.steady_top_speed`;
+straights: the top speed). A forward pass limits acceleration to the model's
+traction limit and a backward pass limits deceleration to its braking limit
+(:func:`esm.limits.traction_braking_passes` with the limits of
+:func:`esm.limits.longitudinal_limits`).
 Driving the centreline this way ignores the road width (no racing line) and
 the transients; a planner using the whole road can beat it, the minimum-time
 OCP must.
@@ -16,7 +18,6 @@ import numpy as np
 
 from esm.limits import longitudinal_limits, traction_braking_passes
 from esm.manifold import Manifold
-from planner.heuristic import steady_top_speed
 from planner.road import Road
 
 
@@ -41,7 +42,7 @@ def max_equilibrium_speed(manifold: Manifold, radius_m: np.ndarray) -> np.ndarra
     """Fastest equilibrium speed (m/s) on circles of the given |radius|,
     interpolated in log-radius between the built radii; the top speed beyond
     the largest radius, and NaN below the smallest (no equilibrium)."""
-    radii, vmax = steady_top_speed(manifold)
+    radii, vmax = manifold.steady_top_speed()
     R = np.abs(np.asarray(radius_m, dtype=float))
     with np.errstate(divide="ignore"):
         v = np.interp(np.log(R), np.log(radii), vmax, left=np.nan, right=manifold.vehicle.v_max_mps)
