@@ -14,10 +14,20 @@ inside of a bend ``s`` grows faster than the path length by ``1/(1 - kappa
 d)``, so the bound is exact along the centreline, as specified, and slightly
 optimistic-breaking there; the augmentations break admissibility anyway.
 
-Optional augmentations (each with its weight in the config, 0 = off, all off
-with ``augmentations_enabled: false``): a cost on the changes of ``v, beta,
+Optional augmentations (each with its weight in the ``costs`` and
+``terminal`` sections of the config, 0 = off, all off with
+``costs.augmentations_enabled: false``): a cost on the changes of ``v, beta,
 r`` per primitive, a cost near the road edge, a cost for nodes with few
-feasible siblings, and a heuristic weight > 1 (greedier, deeper search).
+feasible siblings, an overspeed term in the heuristic, terminal-viability
+terms at the horizon, and a heuristic weight > 1 (greedier, deeper search).
+The terms are the functions of :mod:`planner.costs`.
+
+One search, in named steps: :meth:`Planner._search` closes the cheapest open
+node and :meth:`Planner._expand` expands it: :meth:`Planner._children` places
+its primitives at its pose and keeps those that stay on the road and pass the
+prunes, :meth:`Planner._child_costs` gives their ``g`` and ``f``,
+:meth:`Planner._cell_keys` their grid cells, and :meth:`_Search.record`
+inserts them into OPEN and the :class:`NodeStore`.
 
 Grid: cells over (depth, s, d, psi, v, beta, r); positions in the Frenet
 frame. Nodes keep the continuous state they really reached (hybrid A*); a
@@ -43,8 +53,10 @@ from esm.manifold import Manifold
 from esm.model import InputIndex, StateIndex
 from esm.params import Surface, Vehicle
 from planner.config import PlannerConfig
+from planner.costs import (active_sections, change_cost_m, change_cost_on, edge_cost_m, overspeed_cost_m,
+                           progress_lost_m, siblings_cost_m, terminal_cost_m, terminal_terms_on)
 from planner.heuristic import EnvelopeBound, TopSpeedBound
-from planner.primitives import PrimitiveLibrary, StartKey
+from planner.primitives import PrimitiveBatch, PrimitiveLibrary, StartKey
 from planner.raster import RoadRaster
 from planner.road import Road
 from planner.state import State
@@ -201,6 +213,160 @@ def _pack_cells(cols: list[np.ndarray]) -> np.ndarray:
     return key
 
 
+class NodeStore:
+    """The nodes of one search, as a struct of lists (index = node id; the
+    root is node 0).
+
+    Attributes:
+        parent: id of the parent (-1 for the root).
+        depth: primitives from the root.
+        batch_key: start of the batch the node's primitive belongs to (its
+            parent's ``start``; None for the root).
+        row: row of the primitive in that batch (-1 for the root).
+        pose: ``(x_m, y_m, psi_rad, s_m)`` of the node (s unwrapped).
+        start: the node's dynamic state and inputs: the key of its children.
+        g: cost-to-come [m].
+    """
+
+    def __init__(self, root_pose: tuple[float, float, float, float], root_start: StartKey):
+        self.parent: list[int] = [-1]
+        self.depth: list[int] = [0]
+        self.batch_key: list[StartKey | None] = [None]
+        self.row: list[int] = [-1]
+        self.pose: list[tuple[float, float, float, float]] = [root_pose]
+        self.start: list[StartKey] = [root_start]
+        self.g: list[float] = [0.0]
+
+    def __len__(self) -> int:
+        return len(self.parent)
+
+    def add(self, parent: int, batch_key: StartKey, row: int, pose: tuple[float, float, float, float],
+            start: StartKey, g: float) -> int:
+        """Store a child of ``parent``; return its id."""
+        self.parent.append(parent)
+        self.depth.append(self.depth[parent] + 1)
+        self.batch_key.append(batch_key)
+        self.row.append(row)
+        self.pose.append(pose)
+        self.start.append(start)
+        self.g.append(g)
+        return len(self.parent) - 1
+
+    def path_to(self, nid: int) -> list[int]:
+        """Ids from the root's child to ``nid`` (empty for the root)."""
+        chain = []
+        while self.parent[nid] >= 0:
+            chain.append(nid)
+            nid = self.parent[nid]
+        chain.reverse()
+        return chain
+
+
+@dataclasses.dataclass(frozen=True)
+class Children:
+    """The children of one node that keep the footprint on the road and pass
+    the prunes (``n`` of them), placed at the node's pose.
+
+    Attributes:
+        n_tried: children of the node's batch before the road check.
+        rows: (n,) rows in the batch.
+        x_m, y_m, psi_rad: (n,) end pose.
+        s_m, d_m: (n,) Frenet coordinates of the end (s unwrapped near the node's).
+        v_mps, beta_rad, r_radps: (n,) end dynamic state.
+        delta_rad, lam: (n,) end inputs.
+        edge_m: (n,) smallest distance [m] of a footprint corner to the road edge.
+        placed_x_m, placed_y_m: (n_tried, K) CoG of every child of the batch
+            at the check sub-steps (index with ``rows``; for the tree picture).
+    """
+
+    n_tried: int
+    rows: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    psi_rad: np.ndarray
+    s_m: np.ndarray
+    d_m: np.ndarray
+    v_mps: np.ndarray
+    beta_rad: np.ndarray
+    r_radps: np.ndarray
+    delta_rad: np.ndarray
+    lam: np.ndarray
+    edge_m: np.ndarray
+    placed_x_m: np.ndarray
+    placed_y_m: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def subset(self, keep: np.ndarray) -> "Children":
+        """The children where ``keep`` is True."""
+        per_child = {f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)
+                     if f.name not in ("n_tried", "placed_x_m", "placed_y_m")}
+        return dataclasses.replace(self, **per_child)
+
+
+class _Search:
+    """Mutable state of one search: OPEN, CLOSED, the nodes, the counters,
+    the best node so far and (with ``keep_tree``) the explored tree."""
+
+    def __init__(self, nodes: NodeStore, keep_tree: bool):
+        self.open = OpenList()
+        self.closed: set[int] = set()
+        self.nodes = nodes
+        self.keep_tree = keep_tree
+        self.expanded = self.generated = self.evaluated = self.dead_ends = 0
+        self.stop = "open_empty"
+        self.goal_id: int | None = None
+        self.best_id, self.best_rank = 0, (0, nodes.pose[0][3])
+        self.edges_x: list[np.ndarray] = []
+        self.edges_y: list[np.ndarray] = []
+        self.closed_ids: list[int] = []
+
+    @property
+    def chosen(self) -> int:
+        """The node the plan ends at: the selected horizon node, else the
+        deepest, then furthest along s."""
+        return self.goal_id if self.goal_id is not None else self.best_id
+
+    def record(self, nid: int, children: Children, g: np.ndarray, f: np.ndarray, cells: list[int]) -> None:
+        """Insert the children of node ``nid`` into OPEN and the node store
+        (each unless its cell is closed or already holds a node with a lower
+        or equal cost) and keep the best node."""
+        key, depth = self.nodes.start[nid], self.nodes.depth[nid] + 1
+        f_l, g_l = f.tolist(), g.tolist()
+        xe_l, ye_l, pe_l, se_l = (children.x_m.tolist(), children.y_m.tolist(), children.psi_rad.tolist(),
+                                  children.s_m.tolist())
+        ve_l, be_l, re_l = children.v_mps.tolist(), children.beta_rad.tolist(), children.r_radps.tolist()
+        de_l, le_l = children.delta_rad.tolist(), children.lam.tolist()
+        rows_l = children.rows.tolist()
+        for i in range(len(children)):
+            c = cells[i]
+            if c in self.closed or not self.open.push(c, f_l[i], g_l[i], len(self.nodes)):
+                continue
+            self.generated += 1
+            new_id = self.nodes.add(nid, key, rows_l[i], (xe_l[i], ye_l[i], pe_l[i], se_l[i]),
+                                    StartKey(ve_l[i], be_l[i], re_l[i], de_l[i], le_l[i]), g_l[i])
+            rank = (depth, se_l[i])
+            if rank > self.best_rank:
+                self.best_rank, self.best_id = rank, new_id
+
+    def record_edges(self, pose: tuple[float, float, float, float], children: Children) -> None:
+        """Keep the polylines of the children for the tree picture."""
+        n = len(children)
+        self.edges_x.append(np.column_stack([np.full(n, pose[0]), children.placed_x_m[children.rows]]))
+        self.edges_y.append(np.column_stack([np.full(n, pose[1]), children.placed_y_m[children.rows]]))
+
+    def tree(self, n_points: int) -> ExploredTree:
+        """The explored tree (polylines of ``n_points`` points)."""
+        poses = [self.nodes.pose[i] for i in self.closed_ids]
+        return ExploredTree(
+            edge_x_m=np.vstack(self.edges_x) if self.edges_x else np.zeros((0, n_points)),
+            edge_y_m=np.vstack(self.edges_y) if self.edges_y else np.zeros((0, n_points)),
+            closed_x_m=np.array([p[0] for p in poses]),
+            closed_y_m=np.array([p[1] for p in poses]),
+            closed_psi_rad=np.array([p[2] for p in poses]))
+
+
 class Planner:
     """Hybrid A* planner on the ESM.
 
@@ -218,109 +384,78 @@ class Planner:
         self.vehicle = vehicle
         self.surface = surface
         self.config = config
+        #: Cost and terminal sections as applied (augmentations off: see :func:`planner.costs.active_sections`).
+        self.active_costs, self.active_terminal = active_sections(config)
         self.limits = longitudinal_limits(vehicle, surface)
         self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits)
         self.raster = RoadRaster(road, config.road.raster_cell_m)
+        timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
-                                             config.timing.primitive_duration_s)
+                                             timing.primitive_duration_s)
         self.envelope_bound = None
-        if config.costs.heuristic_envelope:
+        if costs.heuristic_envelope:
             self.envelope_bound = EnvelopeBound(
                 road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
-                vehicle.width_m, config.timing.primitive_duration_s, config.timing.horizon_primitives,
-                window_m=config.costs.envelope_window_m, width_share=config.costs.envelope_width_share,
-                beta_max_rad=config.costs.envelope_beta_max_rad)
+                vehicle.width_m, timing.primitive_duration_s, timing.horizon_primitives,
+                window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
+                beta_max_rad=costs.envelope_beta_max_rad)
         half_l, half_w = 0.5 * vehicle.length_m, 0.5 * vehicle.width_m
         self._corner_a = np.array([half_l, half_l, -half_l, -half_l])
         self._corner_b = np.array([half_w, -half_w, -half_w, half_w])
+        grid = config.grid
+        #: Inverse cell sizes of (s, d, psi, v, beta, r).
+        self._inv_cell = np.array([1.0 / grid.cell_s_m, 1.0 / grid.cell_d_m, 1.0 / grid.cell_psi_rad,
+                                   1.0 / grid.cell_v_mps, 1.0 / grid.cell_beta_rad, 1.0 / grid.cell_r_radps])
         #: Largest steady lateral acceleration of the ESM [m/s^2], times the config share.
-        self.lateral_accel_mps2 = config.costs.lateral_accel_share * float(
+        self.lateral_accel_mps2 = costs.lateral_accel_share * float(
             np.max(manifold.v_mps * np.abs(manifold.yaw_rate_radps)))
 
-    # ----------------------------------------------------------------- utils
+    # ------------------------------------------------------------ costs
 
     def heuristic_m(self, s_m: np.ndarray, v_mps: np.ndarray, depth: int, plain: bool = False) -> np.ndarray:
         """Cost-to-go [m] at ``depth``: the distance lost against ``v_max``
         over the remaining horizon by the bound (admissible with the top-speed
-        bound, which ``plain`` forces)."""
-        cfg = self.config
-        k_rem = cfg.timing.horizon_primitives - int(depth)
+        bound, which ``plain`` forces), plus the overspeed term with the
+        envelope."""
+        k_rem = self.config.timing.horizon_primitives - int(depth)
         bound = self.top_speed_bound if (plain or self.envelope_bound is None) else self.envelope_bound
-        h = self.vehicle.v_max_mps * k_rem * cfg.timing.primitive_duration_s - bound.distance(s_m, v_mps, k_rem)
-        if bound is self.envelope_bound and cfg.costs.w_overspeed_m_per_mps > 0.0:
-            h = h + cfg.costs.w_overspeed_m_per_mps * bound.overspeed_mps(s_m, v_mps)
+        h = progress_lost_m(bound.distance(s_m, v_mps, k_rem), self.vehicle.v_max_mps, self.config.timing, k_rem)
+        if bound is self.envelope_bound and self.active_costs.w_overspeed_m_per_mps > 0.0:
+            h = h + overspeed_cost_m(bound.overspeed_mps(s_m, v_mps), self.active_costs)
         return h
 
     def terminal_cost_m(self, s_m: np.ndarray, psi_rad: np.ndarray, v_mps: np.ndarray,
                         beta_rad: np.ndarray, r_radps: np.ndarray) -> np.ndarray:
-        """Terminal-viability cost [m] of nodes at the horizon: how badly the
-        state suits the road that follows.
+        """Terminal-viability cost [m] of nodes at the horizon
+        (:func:`planner.costs.terminal_cost_m` on this road and envelope)."""
+        return terminal_cost_m(self.road, self.envelope_bound, s_m, psi_rad, v_mps, beta_rad, r_radps,
+                               self.active_terminal)
 
-        With ``k`` the mean curvature over ``[s, s + v T]`` (``T`` =
-        ``terminal_lookahead_s``, 5 samples) and ``sgn`` its sign (0 when
-        ``|k|`` is below ``terminal_kappa_straight_1pm``), the cost is
-        ``w_beta b^2 + w_r (r - v k)^2 + w_course (psi + beta - theta(s))^2``
-        where the unwanted side-slip ``b`` is ``max(0, |beta| - beta_free)``
-        when the car drifts into the curve ahead (``sgn beta < 0``: left
-        curves need ``beta < 0``) and ``|beta|`` otherwise; plus, with the
-        envelope, ``w_v max(0, v - share v_env(s))^2`` (``share`` =
-        ``terminal_envelope_share``). 0 with all weights 0.
-        """
-        cfg = self.config
-        s = np.asarray(s_m, dtype=float)
-        v = np.asarray(v_mps, dtype=float)
-        beta = np.asarray(beta_rad, dtype=float)
-        cost = np.zeros(np.broadcast(s, v, beta).shape)
-        w_b, w_r, w_c = cfg.terminal.w_term_beta_m_per_rad2, cfg.terminal.w_term_r_m_per_radps2, cfg.terminal.w_term_course_m_per_rad2
-        w_v = cfg.terminal.w_term_overspeed_m_per_mps2 if self.envelope_bound is not None else 0.0
-        if w_v > 0.0:
-            share = cfg.terminal.terminal_envelope_share
-            over = share * self.envelope_bound.overspeed_mps(s, v / share)
-            cost = cost + w_v * over * over
-        if w_b == 0.0 and w_r == 0.0 and w_c == 0.0:
-            return cost
-        road = self.road
-        frac = np.linspace(0.0, 1.0, 5)
-        sa = s[..., None] + (v * cfg.terminal.terminal_lookahead_s)[..., None] * frac
-        k_ahead = np.mean(road.kappa(road.wrap_s(sa) if road.closed else sa), axis=-1)
-        if w_b > 0.0:
-            sgn = np.where(np.abs(k_ahead) < cfg.terminal.terminal_kappa_straight_1pm, 0.0, np.sign(k_ahead))
-            b = np.where(sgn * beta < 0.0, np.maximum(0.0, np.abs(beta) - cfg.terminal.terminal_beta_free_rad),
-                         np.abs(beta))
-            cost = cost + w_b * b * b
-        if w_r > 0.0:
-            cost = cost + w_r * np.square(np.asarray(r_radps, dtype=float) - v * k_ahead)
-        if w_c > 0.0:
-            th = road.theta(road.wrap_s(s) if road.closed else s)
-            err = np.mod(np.asarray(psi_rad, dtype=float) + beta - th + math.pi, 2.0 * math.pi) - math.pi
-            cost = cost + w_c * err * err
-        return cost
+    def _child_costs(self, nid: int, nodes: NodeStore, children: Children,
+                     use_terminal: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Cost-to-come ``g`` and priority ``f`` [m] of the children of node ``nid``."""
+        costs, terminal, k_hor = self.active_costs, self.active_terminal, self.config.timing.horizon_primitives
+        key, s0, depth = nodes.start[nid], nodes.pose[nid][3], nodes.depth[nid] + 1
+        ch = children
+        step = progress_lost_m(ch.s_m - s0, self.vehicle.v_max_mps, self.config.timing)
+        if change_cost_on(costs):
+            step = step + change_cost_m(ch.v_mps - key.v_mps, ch.beta_rad - key.beta_rad, ch.r_radps - key.r_radps,
+                                        costs)
+        if costs.w_edge_m > 0.0:
+            step = step + edge_cost_m(ch.edge_m, self.config.road.road_margin_m, costs)
+        if costs.w_siblings_m > 0.0:
+            step = step + siblings_cost_m(len(ch), ch.n_tried, costs)
+        if use_terminal and depth == k_hor:
+            step = step + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)
+        g = nodes.g[nid] + step
+        f = g + costs.heuristic_weight * self.heuristic_m(ch.s_m, ch.v_mps, depth)
+        if use_terminal and terminal.terminal_every_depth and depth < k_hor:
+            f = f + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)
+        return g, f
 
-    def _has_viable_child(self, pose: tuple[float, float, float, float], key: StartKey,
-                          prune_env: EnvelopeBound | None) -> bool:
-        """True if at least one primitive from ``key`` at ``pose`` keeps the
-        footprint on the road (with the search margin) and, with
-        ``prune_env``, ends within the braking envelope."""
-        batch = self.library.batch(key)
-        if len(batch) == 0:
-            return False
-        x0, y0, psi0, s0 = pose
-        Xc, Yc, _, e_min = self._place(batch, x0, y0, psi0)
-        ok = e_min >= self.config.road.road_margin_m
-        if not np.any(ok) or prune_env is None:
-            return bool(np.any(ok))
-        rows = np.flatnonzero(ok)
-        se, _, _ = self.raster.frenet(Xc[rows, -1], Yc[rows, -1])
-        se = self._unwrap(se, s0)
-        return bool(np.any(prune_env.overspeed_mps(se, batch.v_mps[rows]) <= 0.0))
+    # ----------------------------------------------------------- children
 
-    def _unwrap(self, s: np.ndarray, ref: float | np.ndarray) -> np.ndarray:
-        if not self.road.closed:
-            return s
-        L = self.road.length_m
-        return ref + (np.mod(s - ref + 0.5 * L, L) - 0.5 * L)
-
-    def _place(self, batch, x0: float, y0: float, psi0: float):
+    def _place(self, batch: PrimitiveBatch, x0: float, y0: float, psi0: float):
         """A batch of children placed at a node's pose: CoG positions ``(C, K)``
         [m] and yaw [rad] at the check sub-steps, and each child's smallest
         distance [m] from a footprint corner to the road edge."""
@@ -334,6 +469,60 @@ class Planner:
         cy = Yc[..., None] + ca * sp + cb * cp
         e_min = self.raster.edge_distance(cx, cy).reshape(len(batch), -1).min(axis=1)
         return Xc, Yc, Pc, e_min
+
+    def _children(self, pose: tuple[float, float, float, float], key: StartKey,
+                  prune_env: EnvelopeBound | None, prune_lateral: bool) -> tuple[int, Children | None]:
+        """The children of start ``key`` placed at ``pose``: the road check
+        (footprint within the search margin at every check sub-step), then the
+        prunes of the children that are as good as off the road: heading for
+        an edge faster than they can turn away (``prune_lateral``), or above
+        the braking envelope ``prune_env``, so unable to slow down for the
+        next corner even braking flat out. Returns the number of children
+        tried and the survivors (None if none)."""
+        batch = self.library.batch(key)
+        n_tried = len(batch)
+        if n_tried == 0:
+            return 0, None
+        x0, y0, psi0, s0 = pose
+        Xc, Yc, Pc, e_min = self._place(batch, x0, y0, psi0)
+        rows = np.flatnonzero(e_min >= self.config.road.road_margin_m)
+        if len(rows) == 0:
+            return n_tried, None
+        xe, ye = Xc[rows, -1], Yc[rows, -1]
+        se, de, _ = self.raster.frenet(xe, ye)
+        children = Children(n_tried, rows, xe, ye, Pc[rows, -1], self.road.unwrap_progress(se, s0), de,
+                            batch.v_mps[rows], batch.beta_rad[rows], batch.r_radps[rows],
+                            batch.delta_rad[rows], batch.lam[rows], e_min[rows], Xc, Yc)
+        keep = None
+        if prune_lateral:
+            keep = self.laterally_viable(children.s_m, children.d_m, children.psi_rad + children.beta_rad,
+                                         children.v_mps)
+        if prune_env is not None:
+            under = prune_env.overspeed_mps(children.s_m, children.v_mps) <= 0.0
+            keep = under if keep is None else keep & under
+        if keep is not None and not np.all(keep):
+            children = children.subset(keep)
+            if len(children) == 0:
+                return n_tried, None
+        return n_tried, children
+
+    def _has_viable_child(self, pose: tuple[float, float, float, float], key: StartKey,
+                          prune_env: EnvelopeBound | None) -> bool:
+        """True if at least one primitive from ``key`` at ``pose`` keeps the
+        footprint on the road (with the search margin) and, with
+        ``prune_env``, ends within the braking envelope."""
+        return self._children(pose, key, prune_env, prune_lateral=False)[1] is not None
+
+    def _cell_keys(self, children: Children, depth: int, s_root: float, psi_root: float) -> list[int]:
+        """Packed grid cells (depth, s, d, psi, v, beta, r) of the children;
+        s and psi relative to the root's."""
+        inv, ch = self._inv_cell, children
+        return _pack_cells([np.full(len(ch), depth), np.floor((ch.s_m - s_root) * inv[0]).astype(np.int64),
+                            np.floor(ch.d_m * inv[1]).astype(np.int64),
+                            np.floor((ch.psi_rad - psi_root) * inv[2]).astype(np.int64),
+                            np.floor(ch.v_mps * inv[3]).astype(np.int64),
+                            np.floor(ch.beta_rad * inv[4]).astype(np.int64),
+                            np.floor(ch.r_radps * inv[5]).astype(np.int64)]).tolist()
 
     def laterally_viable(self, s_m: np.ndarray, d_m: np.ndarray, course_rad: np.ndarray,
                          v_mps: np.ndarray) -> np.ndarray:
@@ -350,7 +539,7 @@ class Planner:
         collision.
         """
         road = self.road
-        sw = road.wrap_s(s_m) if road.closed else s_m
+        sw = road.wrap_s(s_m)
         kap = road.kappa(sw)
         u = v_mps * np.sin(course_rad - road.theta(sw))
         half = 0.5 * self.vehicle.width_m
@@ -379,181 +568,80 @@ class Planner:
             :class:`Plan` (``feasible`` False if no primitive from the root
             stays on the road).
         """
-        cfg = self.config
         t_start = time.perf_counter()
         lib = self.library
         hits0, miss0 = lib.cache_hits, lib.cache_misses
-        aug = cfg.costs.augmentations_enabled
-        plain = not aug
-        w_h = cfg.costs.heuristic_weight if aug else 1.0
-        w_edge = cfg.costs.w_edge_m if aug else 0.0
-        w_sib = cfg.costs.w_siblings_m if aug else 0.0
-        band = cfg.costs.edge_band_m
-        margin = cfg.road.road_margin_m
-        k_hor = cfg.timing.horizon_primitives
-        Ts = cfg.timing.primitive_duration_s
-        vmax = self.vehicle.v_max_mps
-        loss_per_prim = vmax * Ts
-        raster = self.raster
-        prune_env = self.envelope_bound if (aug and cfg.costs.prune_overspeed) else None
-        prune_lat = aug and cfg.costs.prune_lateral
-        use_term = aug and (cfg.terminal.w_term_beta_m_per_rad2 > 0.0 or cfg.terminal.w_term_r_m_per_radps2 > 0.0
-                            or cfg.terminal.w_term_course_m_per_rad2 > 0.0 or cfg.terminal.w_term_overspeed_m_per_mps2 > 0.0)
-        term_all = cfg.terminal.terminal_every_depth
-
-        s_root, d_root, _ = raster.frenet(np.array([state.x_m]), np.array([state.y_m]))
-        s_root = float(s_root[0])
-        if s_ref_m is not None:
-            s_root = float(self._unwrap(np.array(s_root), s_ref_m))
-        elif self.road.closed:
-            s_root = float(np.mod(s_root, self.road.length_m))
-        inv = np.array([1.0 / cfg.grid.cell_s_m, 1.0 / cfg.grid.cell_d_m, 1.0 / cfg.grid.cell_psi_rad,
-                        1.0 / cfg.grid.cell_v_mps, 1.0 / cfg.grid.cell_beta_rad, 1.0 / cfg.grid.cell_r_radps])
-
-        # Node storage (struct of lists, index = node id).
-        N_parent = [-1]; N_depth = [0]; N_key = [None]; N_row = [-1]
-        N_pose = [(state.x_m, state.y_m, state.psi_rad, s_root)]
-        N_start = [StartKey(state.v_mps, state.beta_rad, state.r_radps, state.delta_rad, state.lam)]
-        N_g = [0.0]
-        edges_x: list[np.ndarray] = []; edges_y: list[np.ndarray] = []
-        closed_ids: list[int] = []
-
-        open_list = OpenList()
-        root_cell = -1
-        open_list.push(root_cell, float(w_h * self.heuristic_m(s_root, state.v_mps, 0, plain)), 0.0, 0)
-        closed: set[int] = set()
-        best_id, best_rank = 0, (0, s_root)
-        expanded = generated = evaluated = 0
-        stop = "open_empty"
-        goal_id = None
-        goal_look = aug and cfg.terminal.goal_lookahead
-        dead_ends = 0
-        while len(open_list):
-            if expanded >= cfg.timing.max_expansions:
-                stop = "budget"
-                break
-            cell, nid, _ = open_list.pop()
-            if cell in closed:
-                continue
-            closed.add(cell)
-            depth = N_depth[nid]
-            if depth >= k_hor:
-                if goal_look and not self._has_viable_child(N_pose[nid], N_start[nid], prune_env):
-                    dead_ends += 1
-                    expanded += 1                   # the look-ahead costs about one expansion
-                    continue
-                stop = "horizon"
-                goal_id = nid
-                break
-            expanded += 1
-            if keep_tree:
-                closed_ids.append(nid)
-            x0, y0, psi0, s0 = N_pose[nid]
-            key = N_start[nid]
-            batch = lib.batch(key)
-            C = len(batch)
-            if C == 0:
-                continue
-            evaluated += C
-            Xc, Yc, Pc, e_min = self._place(batch, x0, y0, psi0)
-            ok = e_min >= margin
-            n_ok = int(np.count_nonzero(ok))
-            if n_ok == 0:
-                continue
-            rows = np.flatnonzero(ok)
-            xe, ye = Xc[rows, -1], Yc[rows, -1]
-            pe = Pc[rows, -1]
-            se, de, _ = raster.frenet(xe, ye)
-            se = self._unwrap(se, s0)
-            ve, be, re = batch.v_mps[rows], batch.beta_rad[rows], batch.r_radps[rows]
-            # Children that are as good as off the road: heading for an edge
-            # faster than they can turn away (prune_lateral), or above the
-            # braking envelope, so unable to slow down for the next corner
-            # even braking flat out (prune_overspeed).
-            keep = None
-            if prune_lat:
-                keep = self.laterally_viable(se, de, pe + be, ve)
-            if prune_env is not None:
-                under = prune_env.overspeed_mps(se, ve) <= 0.0
-                keep = under if keep is None else keep & under
-            if keep is not None and not np.all(keep):
-                rows, xe, ye, pe, se, de = rows[keep], xe[keep], ye[keep], pe[keep], se[keep], de[keep]
-                ve, be, re = ve[keep], be[keep], re[keep]
-                n_ok = len(rows)
-                if n_ok == 0:
-                    continue
-            step = loss_per_prim - (se - s0) + batch.change_cost_m[rows]
-            if w_edge > 0.0:
-                step = step + w_edge * np.square(np.maximum(0.0, 1.0 - (e_min[rows] - margin) / band))
-            if w_sib > 0.0:
-                step = step + w_sib * (1.0 - n_ok / C)
-            d1 = depth + 1
-            if use_term and d1 == k_hor:
-                step = step + self.terminal_cost_m(se, pe, ve, be, re)
-            g = N_g[nid] + step
-            f = g + w_h * self.heuristic_m(se, ve, d1, plain)
-            if use_term and term_all and d1 < k_hor:
-                f = f + self.terminal_cost_m(se, pe, ve, be, re)
-            cells = _pack_cells([np.full(len(rows), d1), np.floor((se - s_root) * inv[0]).astype(np.int64),
-                                 np.floor(de * inv[1]).astype(np.int64),
-                                 np.floor((pe - state.psi_rad) * inv[2]).astype(np.int64),
-                                 np.floor(ve * inv[3]).astype(np.int64),
-                                 np.floor(be * inv[4]).astype(np.int64),
-                                 np.floor(re * inv[5]).astype(np.int64)])
-            if keep_tree:
-                edges_x.append(np.column_stack([np.full(n_ok, x0), Xc[rows]]))
-                edges_y.append(np.column_stack([np.full(n_ok, y0), Yc[rows]]))
-            cells_l = cells.tolist(); f_l = f.tolist(); g_l = g.tolist()
-            xe_l, ye_l, pe_l, se_l = xe.tolist(), ye.tolist(), pe.tolist(), se.tolist()
-            ve_l, be_l, re_l = ve.tolist(), be.tolist(), re.tolist()
-            de_l, le_l = batch.delta_rad[rows].tolist(), batch.lam[rows].tolist()
-            rows_l = rows.tolist()
-            for i in range(n_ok):
-                c = cells_l[i]
-                if c in closed:
-                    continue
-                new_id = len(N_parent)
-                if not open_list.push(c, f_l[i], g_l[i], new_id):
-                    continue
-                generated += 1
-                N_parent.append(nid); N_depth.append(d1); N_key.append(key); N_row.append(rows_l[i])
-                N_pose.append((xe_l[i], ye_l[i], pe_l[i], se_l[i]))
-                N_start.append(StartKey(ve_l[i], be_l[i], re_l[i], de_l[i], le_l[i]))
-                N_g.append(g_l[i])
-                rank = (d1, se_l[i])
-                if rank > best_rank:
-                    best_rank, best_id = rank, new_id
-        chosen = goal_id if goal_id is not None else best_id
-
-        # Path: regenerate each primitive at the integration step.
-        chain = []
-        nid = chosen
-        while N_parent[nid] >= 0:
-            chain.append(nid)
-            nid = N_parent[nid]
-        chain.reverse()
-        plan = self._assemble(state, t0_s, s_root, chain, N_parent, N_key, N_row, N_pose)
-        tree = None
-        if keep_tree:
-            K1 = len(lib.check_idx) + 1
-            tree = ExploredTree(
-                edge_x_m=np.vstack(edges_x) if edges_x else np.zeros((0, K1)),
-                edge_y_m=np.vstack(edges_y) if edges_y else np.zeros((0, K1)),
-                closed_x_m=np.array([N_pose[i][0] for i in closed_ids]),
-                closed_y_m=np.array([N_pose[i][1] for i in closed_ids]),
-                closed_psi_rad=np.array([N_pose[i][2] for i in closed_ids]))
-        stats = PlanStats(expanded, generated, evaluated, 1e3 * (time.perf_counter() - t_start),
-                          len(chain), stop, lib.cache_hits - hits0, lib.cache_misses - miss0)
+        s_root = self._root_progress(state, s_ref_m)
+        nodes = NodeStore((state.x_m, state.y_m, state.psi_rad, s_root),
+                          StartKey(state.v_mps, state.beta_rad, state.r_radps, state.delta_rad, state.lam))
+        run = _Search(nodes, keep_tree)
+        h_root = self.active_costs.heuristic_weight * self.heuristic_m(s_root, state.v_mps, 0)
+        run.open.push(-1, float(h_root), 0.0, 0)
+        self._search(run, s_root, state.psi_rad)
+        chain = nodes.path_to(run.chosen)
+        plan = self._assemble(state, t0_s, s_root, chain, nodes)
+        tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
+        stats = PlanStats(run.expanded, run.generated, run.evaluated, 1e3 * (time.perf_counter() - t_start),
+                          len(chain), run.stop, lib.cache_hits - hits0, lib.cache_misses - miss0)
         log.debug("plan: depth %d, %s, %d expanded, %d evaluated, %d dead-end goals, %.1f ms", len(chain),
-                  stop, expanded, evaluated, dead_ends, stats.wall_time_ms)
+                  run.stop, run.expanded, run.evaluated, run.dead_ends, stats.wall_time_ms)
         return dataclasses.replace(plan, tree=tree, stats=stats)
 
-    def _assemble(self, root: State, t0_s: float, s_root: float, chain: list[int], N_parent, N_key,
-                  N_row, N_pose) -> Plan:
+    def _root_progress(self, state: State, s_ref_m: float | None) -> float:
+        """Station [m] of the root: near ``s_ref_m`` if given, else wrapped
+        into the lap."""
+        s, _, _ = self.raster.frenet(np.array([state.x_m]), np.array([state.y_m]))
+        if s_ref_m is not None:
+            return float(self.road.unwrap_progress(float(s[0]), s_ref_m))
+        return float(self.road.wrap_s(float(s[0])))
+
+    def _search(self, run: _Search, s_root: float, psi_root: float) -> None:
+        """The A* loop: close the cheapest open node, expand it, until a
+        horizon node is selected, OPEN is empty or the budget is spent."""
+        k_hor, budget = self.config.timing.horizon_primitives, self.config.timing.max_expansions
+        prune_env = self.envelope_bound if self.active_costs.prune_overspeed else None
+        use_terminal = terminal_terms_on(self.active_terminal)
+        nodes = run.nodes
+        while len(run.open):
+            if run.expanded >= budget:
+                run.stop = "budget"
+                break
+            cell, nid, _ = run.open.pop()
+            if cell in run.closed:
+                continue
+            run.closed.add(cell)
+            if nodes.depth[nid] >= k_hor:
+                if (self.active_terminal.goal_lookahead
+                        and not self._has_viable_child(nodes.pose[nid], nodes.start[nid], prune_env)):
+                    run.dead_ends += 1
+                    run.expanded += 1                   # the look-ahead costs about one expansion
+                    continue
+                run.stop, run.goal_id = "horizon", nid
+                break
+            run.expanded += 1
+            if run.keep_tree:
+                run.closed_ids.append(nid)
+            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root)
+
+    def _expand(self, run: _Search, nid: int, prune_env: EnvelopeBound | None, use_terminal: bool,
+                s_root: float, psi_root: float) -> None:
+        """Generate the children of node ``nid``, cost them and record them."""
+        nodes = run.nodes
+        n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
+                                           self.active_costs.prune_lateral)
+        run.evaluated += n_tried
+        if children is None:
+            return
+        g, f = self._child_costs(nid, nodes, children, use_terminal)
+        cells = self._cell_keys(children, nodes.depth[nid] + 1, s_root, psi_root)
+        if run.keep_tree:
+            run.record_edges(nodes.pose[nid], children)
+        run.record(nid, children, g, f, cells)
+
+    def _assemble(self, root: State, t0_s: float, s_root: float, chain: list[int], nodes: NodeStore) -> Plan:
         """States, inputs and Frenet coordinates along a chain of nodes."""
-        cfg = self.config
         S, U = StateIndex, InputIndex
-        M = cfg.timing.steps_per_primitive
+        M = self.config.timing.steps_per_primitive
         n = len(chain) * M + 1
         states = np.empty((n, len(S)))
         inputs = np.empty((n, len(U)))
@@ -563,9 +651,8 @@ class Planner:
         node_states = np.empty((len(chain) + 1, len(S)))
         node_states[0] = states[0]
         for j, nid in enumerate(chain):
-            parent = N_parent[nid]
-            x0, y0, psi0, _ = N_pose[parent]
-            fs = self.library.fine(N_key[nid], N_row[nid])
+            x0, y0, psi0, _ = nodes.pose[nodes.parent[nid]]
+            fs = self.library.fine(nodes.batch_key[nid], nodes.row[nid])
             c, s = math.cos(psi0), math.sin(psi0)
             sl = slice(j * M + 1, (j + 1) * M + 1)
             states[sl, S.X] = x0 + c * fs.x_m[1:] - s * fs.y_m[1:]
@@ -577,13 +664,13 @@ class Planner:
             inputs[sl, U.DELTA] = fs.delta_rad[1:]
             inputs[sl, U.LAM] = fs.lam[1:]
             # The node's pose is the primitive's end, exactly.
-            states[(j + 1) * M, S.X], states[(j + 1) * M, S.Y], states[(j + 1) * M, S.PSI] = N_pose[nid][:3]
+            states[(j + 1) * M, S.X], states[(j + 1) * M, S.Y], states[(j + 1) * M, S.PSI] = nodes.pose[nid][:3]
             node_states[j + 1] = states[(j + 1) * M]
-            families[j] = self.library.batch(N_key[nid]).family[N_row[nid]]
-        t = t0_s + np.arange(n) * cfg.timing.integration_step_s
+            families[j] = self.library.batch(nodes.batch_key[nid]).family[nodes.row[nid]]
+        t = t0_s + np.arange(n) * self.config.timing.integration_step_s
         s_approx, _, _ = self.raster.frenet(states[:, S.X], states[:, S.Y])
-        s_approx = self._unwrap(s_approx, s_root)
+        s_approx = self.road.unwrap_progress(s_approx, s_root)
         s_ex, d_ex = self.road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=self.road.wrap_s(s_approx))
-        s_ex = self._unwrap(s_ex, s_approx)
+        s_ex = self.road.unwrap_progress(s_ex, s_approx)
         return Plan(t, states, inputs, s_ex, d_ex, node_states, families, None,
                     PlanStats(0, 0, 0, 0.0, len(chain), "", 0, 0))
