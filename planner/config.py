@@ -228,6 +228,12 @@ class TerminalConfig:
                                                doc="|mean curvature ahead| below this counts as straight")
     terminal_every_depth: bool = field(bool, doc="also add the terminal cost to the heuristic of the nodes "
                                                  "before the horizon")
+    failsafe_enabled: bool = field(bool, doc="a plan is committed only if its last state has a recovery: a chain "
+                                             "of primitives on the road and within the envelope to a calm state")
+    failsafe_depth: int = field(int, "", low=1, high=4, doc="primitives of the recovery chain at most")
+    failsafe_breadth: int = field(int, "", low=1, high=50, doc="calmest children followed at each level of the recovery")
+    failsafe_beta_max_rad: float = field(float, "rad", positive=True,
+                                         doc="a recovery ends with |side-slip| at most this (grip driving)")
     goal_lookahead: bool = field(bool, doc="a horizon node is the goal only if one of its children is on the "
                                            "road and within the envelope; else it is a dead end")
 

@@ -31,7 +31,7 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
     """The cost and terminal sections as the search applies them: as given,
     or with ``costs.augmentations_enabled`` false the plain search (every
     augmentation weight 0, heuristic weight 1, the top-speed bound, no prunes,
-    no terminal terms, no goal look-ahead)."""
+    no terminal terms, no goal look-ahead, no fail-safe tail)."""
     costs, terminal = config.costs, config.terminal
     if costs.augmentations_enabled:
         return costs, terminal
@@ -41,7 +41,7 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
         w_edge_m=0.0, w_siblings_m=0.0)
     plain_terminal = dataclasses.replace(
         terminal, w_term_beta_m_per_rad2=0.0, w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0,
-        w_term_overspeed_m_per_mps2=0.0, goal_lookahead=False)
+        w_term_overspeed_m_per_mps2=0.0, goal_lookahead=False, failsafe_enabled=False)
     return plain_costs, plain_terminal
 
 

@@ -58,6 +58,7 @@ from planner.costs import (active_sections, change_cost_m, change_cost_on, edge_
 from planner.heuristic import EnvelopeBound, TopSpeedBound
 from planner.primitives import PrimitiveBatch, PrimitiveLibrary, StartKey
 from planner.raster import RoadRaster
+from planner.road.footprint import footprint_corners_xy
 from planner.road import Road
 from planner.state import State
 
@@ -173,6 +174,8 @@ class Plan:
         families: (depth,) :class:`planner.primitives.Family` of each primitive.
         tree: explored tree (only if asked for).
         stats: :class:`PlanStats`.
+        tail_safe: True if the plan's last state has a recovery (the
+            fail-safe tail, :meth:`Planner.has_recovery`), or the check is off.
     """
 
     t_s: np.ndarray
@@ -184,6 +187,7 @@ class Plan:
     families: np.ndarray
     tree: ExploredTree | None
     stats: PlanStats
+    tail_safe: bool = True
 
     @property
     def depth(self) -> int:
@@ -399,9 +403,14 @@ class Planner:
                 vehicle.width_m, timing.primitive_duration_s, timing.horizon_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
                 beta_max_rad=costs.envelope_beta_max_rad)
-        half_l, half_w = 0.5 * vehicle.length_m, 0.5 * vehicle.width_m
-        self._corner_a = np.array([half_l, half_l, -half_l, -half_l])
-        self._corner_b = np.array([half_w, -half_w, -half_w, half_w])
+        #: Tightest radius [m] of an inside road edge (inf on a straight road):
+        #: a chord between two checked corner positions can cut into an inside
+        #: edge by at most chord^2 / (8 R); floored at 1 m.
+        smp = road.sample(0.5)
+        k = np.abs(smp.kappa_1pm)
+        w_in = np.where(smp.kappa_1pm > 0, smp.w_left_m, smp.w_right_m)
+        r_in = np.where(k > 1e-9, 1.0 / np.maximum(k, 1e-9) - w_in, np.inf)
+        self.inside_edge_radius_m = max(1.0, float(np.min(r_in)))
         grid = config.grid
         #: Inverse cell sizes of (s, d, psi, v, beta, r).
         self._inv_cell = np.array([1.0 / grid.cell_s_m, 1.0 / grid.cell_d_m, 1.0 / grid.cell_psi_rad,
@@ -463,10 +472,7 @@ class Planner:
         Xc = x0 + c0 * batch.xc_m - s0n * batch.yc_m                    # (C, K)
         Yc = y0 + s0n * batch.xc_m + c0 * batch.yc_m
         Pc = psi0 + batch.psic_rad
-        cp, sp = np.cos(Pc)[..., None], np.sin(Pc)[..., None]
-        ca, cb = self._corner_a, self._corner_b
-        cx = Xc[..., None] + ca * cp - cb * sp                            # (C, K, 4)
-        cy = Yc[..., None] + ca * sp + cb * cp
+        cx, cy = footprint_corners_xy(Xc, Yc, Pc, self.vehicle.length_m, self.vehicle.width_m)   # (C, K, 4)
         e_min = self.raster.edge_distance(cx, cy).reshape(len(batch), -1).min(axis=1)
         return Xc, Yc, Pc, e_min
 
@@ -485,7 +491,7 @@ class Planner:
             return 0, None
         x0, y0, psi0, s0 = pose
         Xc, Yc, Pc, e_min = self._place(batch, x0, y0, psi0)
-        rows = np.flatnonzero(e_min >= self.config.road.road_margin_m)
+        rows = np.flatnonzero(e_min >= self.required_clearance_m(batch))
         if len(rows) == 0:
             return n_tried, None
         xe, ye = Xc[rows, -1], Yc[rows, -1]
@@ -505,6 +511,41 @@ class Planner:
             if len(children) == 0:
                 return n_tried, None
         return n_tried, children
+
+    def required_clearance_m(self, batch: PrimitiveBatch) -> np.ndarray:
+        """(C,) how far inside the edges [m] each child's corners must be at
+        the check sub-steps so that they are on the road at every integration
+        step: the search margin, plus the corners' stray from the chords
+        between checks, plus the chords' sagitta against the tightest inside
+        edge (see :meth:`planner.primitives.PrimitiveLibrary._between_checks`)."""
+        return (self.config.road.road_margin_m + batch.stray_m
+                + batch.chord_m ** 2 / (8.0 * self.inside_edge_radius_m))
+
+    def has_recovery(self, pose: tuple[float, float, float, float], key: StartKey) -> bool:
+        """Fail-safe tail: True if, from a node at ``pose`` with start ``key``,
+        a chain of at most ``failsafe_depth`` primitives stays on the road and
+        within the braking envelope and ends calm (``|beta| <=
+        failsafe_beta_max_rad``). Each level follows the ``failsafe_breadth``
+        calmest children (smallest ``|beta|``; ties keep the batch order)."""
+        term = self.config.terminal
+        frontier = [(pose, key)]
+        for _ in range(term.failsafe_depth):
+            nxt = []
+            for p, k in frontier:
+                children = self._children(p, k, self.envelope_bound, prune_lateral=False)[1]
+                if children is None:
+                    continue
+                calm = np.abs(children.beta_rad)
+                if np.min(calm) <= term.failsafe_beta_max_rad:
+                    return True
+                for i in np.argsort(calm, kind="stable")[:term.failsafe_breadth].tolist():
+                    nxt.append(((children.x_m[i], children.y_m[i], children.psi_rad[i], children.s_m[i]),
+                                StartKey(children.v_mps[i], children.beta_rad[i], children.r_radps[i],
+                                         children.delta_rad[i], children.lam[i])))
+            frontier = nxt[:term.failsafe_breadth]
+            if not frontier:
+                return False
+        return False
 
     def _has_viable_child(self, pose: tuple[float, float, float, float], key: StartKey,
                           prune_env: EnvelopeBound | None) -> bool:
@@ -580,6 +621,10 @@ class Planner:
         self._search(run, s_root, state.psi_rad)
         chain = nodes.path_to(run.chosen)
         plan = self._assemble(state, t0_s, s_root, chain, nodes)
+        if self.active_terminal.failsafe_enabled and run.goal_id is None and chain:
+            # no safe horizon node was found: is the best partial plan safe?
+            plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
+                                                                         nodes.start[chain[-1]]))
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
         stats = PlanStats(run.expanded, run.generated, run.evaluated, 1e3 * (time.perf_counter() - t_start),
                           len(chain), run.stop, lib.cache_hits - hits0, lib.cache_misses - miss0)
@@ -615,6 +660,11 @@ class Planner:
                         and not self._has_viable_child(nodes.pose[nid], nodes.start[nid], prune_env)):
                     run.dead_ends += 1
                     run.expanded += 1                   # the look-ahead costs about one expansion
+                    continue
+                if (self.active_terminal.failsafe_enabled
+                        and not self.has_recovery(nodes.pose[nid], nodes.start[nid])):
+                    run.dead_ends += 1
+                    run.expanded += 1                   # counted like an expansion against the budget
                     continue
                 run.stop, run.goal_id = "horizon", nid
                 break

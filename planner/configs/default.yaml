@@ -92,6 +92,14 @@ terminal:                      # terminal viability at the horizon: the search e
   terminal_beta_free_rad: 0.3    # [rad] side-slip drifting with the curve ahead left free
   terminal_kappa_straight_1pm: 0.005  # [1/m] |kappa ahead| below this counts as straight
   terminal_every_depth: false    # also in the heuristic before the horizon
+  # Fail-safe tail (recursive feasibility): a horizon node is a goal, and a
+  # plan is committed, only if a chain of at most failsafe_depth primitives
+  # from its end stays on the road and within the braking envelope and ends
+  # with |beta| <= failsafe_beta_max_rad.
+  failsafe_enabled: true
+  failsafe_depth: 2            # [-] primitives of the recovery chain at most
+  failsafe_breadth: 6          # [-] calmest children followed per level
+  failsafe_beta_max_rad: 0.15  # [rad]
   goal_lookahead: false          # a horizon node is the goal only if one of its children stays on the road
 
 road:                          # the road as the search sees it
