@@ -20,6 +20,7 @@ from typing import Protocol
 import numpy as np
 
 from esm.model import InputIndex, StateIndex
+from esm.params import Vehicle
 from planner.config import PlannerConfig
 from planner.errors import PlannerError
 from planner.road import Road
@@ -39,6 +40,7 @@ class PlannerLike(Protocol):
 
     road: Road
     config: PlannerConfig
+    vehicle: Vehicle
 
     def plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None,
              keep_tree: bool = False) -> Plan: ...
@@ -94,6 +96,91 @@ class DriveResult:
     kept_plans: int = 0
 
 
+@dataclasses.dataclass
+class DrivenSamples:
+    """What the car has driven so far, in chunks (joined by :meth:`arrays`).
+
+    Attributes:
+        t_s: chunks of times [s], (n,) each.
+        states: chunks of states, (n, 6) each (:class:`esm.model.StateIndex`).
+        inputs: chunks of inputs, (n, 2) each (:class:`esm.model.InputIndex`).
+        s_m: chunks of unwrapped progress [m], (n,) each.
+    """
+
+    t_s: list[np.ndarray]
+    states: list[np.ndarray]
+    inputs: list[np.ndarray]
+    s_m: list[np.ndarray]
+
+    @classmethod
+    def at_start(cls, start: State, s_m: float) -> "DrivenSamples":
+        """The start sample alone (time 0, progress ``s_m``)."""
+        return cls([np.array([0.0])], [start.to_array()[None, :]], [start.inputs_array()[None, :]],
+                   [np.array([s_m])])
+
+    def append(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray, s_m: np.ndarray) -> None:
+        """Add a chunk of driven samples."""
+        self.t_s.append(t_s)
+        self.states.append(states)
+        self.inputs.append(inputs)
+        self.s_m.append(s_m)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every sample: times, states, inputs, progress."""
+        return (np.concatenate(self.t_s), np.concatenate(self.states), np.concatenate(self.inputs),
+                np.concatenate(self.s_m))
+
+
+@dataclasses.dataclass
+class DriveCounters:
+    """Bookkeeping of a drive's planning cycles and laps.
+
+    Attributes:
+        plan_time_ms: wall time of each planning cycle [ms].
+        replans: planning cycles (the first plan included).
+        failed: cycles without a feasible plan.
+        kept: cycles whose new plan ended before the committed one (kept).
+        plans: the plans, when they are kept.
+        lap_end_times_s: time of each crossing of the start line [s].
+    """
+
+    plan_time_ms: list[float] = dataclasses.field(default_factory=list)
+    replans: int = 0
+    failed: int = 0
+    kept: int = 0
+    plans: list = dataclasses.field(default_factory=list)
+    lap_end_times_s: list[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class _Reference:
+    """The committed reference: sample arrays, the current time at ``i_now``."""
+
+    t_s: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    s_m: np.ndarray
+    i_now: int = 0
+
+    @classmethod
+    def of(cls, plan: Plan) -> "_Reference":
+        return cls(plan.t_s, plan.states, plan.inputs, plan.s_m)
+
+    @property
+    def last(self) -> int:
+        """Index of the last sample."""
+        return len(self.t_s) - 1
+
+    def commit(self, plan: Plan, i_switch: int) -> None:
+        """Keep the samples from now to ``i_switch`` (excluded), then ``plan``."""
+        keep = slice(self.i_now, i_switch)
+        self.t_s = np.concatenate([self.t_s[keep], plan.t_s])
+        self.states = np.concatenate([self.states[keep], plan.states])
+        self.inputs = np.concatenate([self.inputs[keep], plan.inputs])
+        self.s_m = np.concatenate([self.s_m[keep], plan.s_m])
+        self.i_now = 0
+
+
 def start_state(road: Road, v0_mps: float, s_m: float = 0.0, d_m: float = 0.0) -> State:
     """State at (s, d) heading along the road, speed v0, beta = r = 0 and
     zero inputs."""
@@ -105,7 +192,12 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
           keep_plans: bool = False, executor: Executor | None = None,
           tree_cycles: tuple[int, ...] | None = ()) -> DriveResult:
     """Drive from ``start`` until the end line (open road) or ``laps`` laps
-    (closed road), replanning every ``replan_period_s``.
+    (closed road), replanning every ``timing.replan_period_s``.
+
+    Each cycle executes the committed reference up to the next cycle
+    (:func:`_advance`: the segment, the laps, the finish and the off-road
+    check), then replans from the state ``timing.planning_time_s`` ahead and
+    commits the new plan (:func:`_replan`).
 
     Args:
         planner: the planner (see :class:`PlannerLike`).
@@ -120,122 +212,149 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     Raises:
         PlannerError: laps < 1 or a start off the road.
     """
-    road, cfg = planner.road, planner.config
+    road, timing, vehicle = planner.road, planner.config.timing, planner.vehicle
     if laps < 1:
         raise PlannerError(f"laps must be >= 1, got {laps}")
+    s0h, _ = road.to_frenet(start.x_m, start.y_m)
+    if not bool(_footprint_on_road(road, vehicle, start.to_array()[None, :], np.atleast_1d(s0h))[0]):
+        raise PlannerError("the start state's footprint is not on the road")
     executor = executor or PerfectActuation()
-    S = StateIndex
-    dt = cfg.timing.integration_step_s
-    n_rep = int(round(cfg.timing.replan_period_s / dt))
-    n_plan = int(round(cfg.timing.planning_time_s / dt))
+    dt = timing.integration_step_s
+    n_rep = int(round(timing.replan_period_s / dt))
+    n_plan = int(round(timing.planning_time_s / dt))
     goal_s = road.length_m * laps if road.closed else road.finish_s_m
     if max_time_s is None:
         max_time_s = 30.0 + goal_s / 3.0
-    veh = getattr(planner, "vehicle", None)
-    if veh is not None:
-        s0h, _ = road.to_frenet(start.x_m, start.y_m)
-        if not bool(road.footprint_on_road(start.x_m, start.y_m, start.psi_rad, veh.length_m, veh.width_m,
-                                           s_hint=s0h)):
-            raise PlannerError("the start state's footprint is not on the road")
-    s_start, _ = road.to_frenet(start.x_m, start.y_m)
-    s_start = float(s_start)
-    if road.closed and s_start > 0.5 * road.length_m:
-        s_start -= road.length_m
-
-    plan_ms: list[float] = []
-    kept = 0
-    plans: list = []
-    failed = 0
-    replans = 0
+    s_start = _start_progress(road, start)
+    counters = DriveCounters()
+    driven = DrivenSamples.at_start(start, s_start)
 
     def make_plan(state: State, t0: float, s_ref: float, cycle: int) -> Plan:
-        nonlocal replans, failed
-        p = planner.plan(state, t0_s=t0, s_ref_m=s_ref, keep_tree=keep_plans and (tree_cycles is None or cycle in tree_cycles))
-        replans += 1
-        plan_ms.append(p.stats.wall_time_ms)
-        if keep_plans:
-            plans.append(p)
-        if not p.feasible:
-            failed += 1
-            log.info("cycle %d (t = %.2f s): no feasible plan", cycle, t0)
-        return p
+        keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
+        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans)
 
-    # The committed reference: sample arrays from the current time on.
     p0 = make_plan(start, 0.0, s_start, 0)
-    # Driven samples (lists of arrays, concatenated at the end).
-    T, X, Uu, Sm = [np.array([0.0])], [start.to_array()[None, :]], [start.inputs_array()[None, :]], [np.array([s_start])]
     if not p0.feasible:
-        return _result("no_plan", False, None, T, X, Uu, Sm, road, planner, plan_ms, replans, failed, plans, (), kept)
-    c_t, c_x, c_u, c_s = p0.t_s, p0.states, p0.inputs, p0.s_m
-    i_now = 0                     # index of the current time in the committed arrays
-    t_now = 0.0
-    status, finish_t = None, None
-    laps_done: list[float] = []
-    L = road.length_m
-    next_lap_s = s_start + L if road.closed else math.inf
+        return _result(status="no_plan", finish_t=None, driven=driven, counters=counters, road=road,
+                       vehicle=vehicle)
+    ref = _Reference.of(p0)
+    next_lap_s = s_start + road.length_m if road.closed else math.inf
     cycle = 0
-    veh_l = veh.length_m if veh is not None else None
     while True:
-        # Execute up to the next cycle (or the end of the committed plan).
-        i_end = min(i_now + n_rep, len(c_t) - 1)
-        seg = slice(i_now + 1, i_end + 1)
-        st = c_t[seg]
-        sx, su = executor.execute(st, c_x[seg], c_u[seg])
-        ss = c_s[seg]
-        if len(st):
-            prev_t, prev_s = T[-1][-1], Sm[-1][-1]
-            all_s = np.concatenate([[prev_s], ss])
-            all_t = np.concatenate([[prev_t], st])
-            while road.closed and all_s[-1] >= next_lap_s and next_lap_s < goal_s + 1e-9:
-                t_lap = _crossing_time(all_t, all_s, next_lap_s)
-                laps_done.append(t_lap)
-                log.info("lap %d: %.2f s", len(laps_done), t_lap - (laps_done[-2] if len(laps_done) > 1 else 0.0))
-                next_lap_s += L
-            if all_s[-1] >= goal_s:
-                finish_t = _crossing_time(all_t, all_s, goal_s)
-                k = int(np.searchsorted(st, finish_t - 1e-12)) + 1
-                T.append(st[:k]); X.append(sx[:k]); Uu.append(su[:k]); Sm.append(ss[:k])
-                status = "finished"
-            else:
-                T.append(st); X.append(sx); Uu.append(su); Sm.append(ss)
-            if veh_l is not None:
-                xs, ys, ps = X[-1][:, S.X], X[-1][:, S.Y], X[-1][:, S.PSI]
-                on = road.footprint_on_road(xs, ys, ps, veh.length_m, veh.width_m, s_hint=road.wrap_s(Sm[-1]))
-                if not np.all(on):
-                    status = "off_road"
-                    finish_t = None
+        i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, vehicle,
+                                                       next_lap_s, goal_s)
         if status is not None:
             break
-        t_now = float(c_t[i_end])
-        if i_end >= len(c_t) - 1 and i_end < i_now + n_rep:
+        t_now = float(ref.t_s[i_end])
+        if i_end >= ref.last and i_end < ref.i_now + n_rep:
             status = "no_plan"          # nothing left to execute
             break
-        i_now = i_end
+        ref.i_now = i_end
         if t_now >= max_time_s:
             status = "time_limit"
             break
         cycle += 1
-        i_pred = i_now + n_plan
-        if i_pred <= len(c_t) - 1:
-            pred = State.from_arrays(c_x[i_pred], c_u[i_pred])
-            p = make_plan(pred, float(c_t[i_pred]), float(c_s[i_pred]), cycle)
-            # Never trade the committed plan for one that ends sooner: the old
-            # plan's remainder is known to be drivable, a shorter new plan may
-            # lead into a dead end sooner (the search can miss the old chain,
-            # since its cells are laid out around each new root).
-            if p.feasible and p.t_s[-1] + 1e-9 < c_t[-1]:
-                kept += 1
-                log.debug("cycle %d: new plan ends at %.2f s, before the committed one (%.2f s); kept the old",
-                          cycle, p.t_s[-1], c_t[-1])
-            elif p.feasible:
-                keep = slice(i_now, i_pred)
-                c_t = np.concatenate([c_t[keep], p.t_s])
-                c_x = np.concatenate([c_x[keep], p.states])
-                c_u = np.concatenate([c_u[keep], p.inputs])
-                c_s = np.concatenate([c_s[keep], p.s_m])
-                i_now = 0
-    return _result(status, status == "finished", finish_t, T, X, Uu, Sm, road, planner, plan_ms, replans,
-                   failed, plans, tuple(laps_done), kept)
+        _replan(make_plan, ref, counters, n_plan, cycle)
+    return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=vehicle)
+
+
+def _start_progress(road: Road, start: State) -> float:
+    """Progress [m] of the start: its station, on a closed road taken in
+    [-L/2, L/2) so that a start just behind the line counts as lap 0."""
+    s_start, _ = road.to_frenet(start.x_m, start.y_m)
+    s_start = float(s_start)
+    if road.closed and s_start > 0.5 * road.length_m:
+        s_start -= road.length_m
+    return s_start
+
+
+def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s: float, s_ref_m: float,
+               cycle: int, keep_tree: bool, keep_plans: bool) -> Plan:
+    """One planning cycle, counted in ``counters``."""
+    p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
+    counters.replans += 1
+    counters.plan_time_ms.append(p.stats.wall_time_ms)
+    if keep_plans:
+        counters.plans.append(p)
+    if not p.feasible:
+        counters.failed += 1
+        log.info("cycle %d (t = %.2f s): no feasible plan", cycle, t0_s)
+    return p
+
+
+def _execute_segment(executor: Executor, ref: _Reference, n_rep: int):
+    """Execute the committed reference from now up to ``n_rep`` samples
+    ahead (or its end): the index reached and the driven times, states,
+    inputs and progress of the samples after now."""
+    i_end = min(ref.i_now + n_rep, ref.last)
+    seg = slice(ref.i_now + 1, i_end + 1)
+    t = ref.t_s[seg]
+    x, u = executor.execute(t, ref.states[seg], ref.inputs[seg])
+    return i_end, t, x, u, ref.s_m[seg]
+
+
+def _count_laps(road: Road, counters: DriveCounters, t: np.ndarray, s: np.ndarray, next_lap_s: float,
+                goal_s: float) -> float:
+    """Record the start-line crossings of a closed road within the samples
+    ``(t, s)`` (before the goal); return the progress of the next crossing."""
+    laps = counters.lap_end_times_s
+    while road.closed and s[-1] >= next_lap_s and next_lap_s < goal_s + 1e-9:
+        laps.append(_crossing_time(t, s, next_lap_s))
+        log.info("lap %d: %.2f s", len(laps), laps[-1] - (laps[-2] if len(laps) > 1 else 0.0))
+        next_lap_s += road.length_m
+    return next_lap_s
+
+
+def _footprint_on_road(road: Road, vehicle: Vehicle, states: np.ndarray, s_m: np.ndarray) -> np.ndarray:
+    """(n,) True where the car's footprint at ``states`` (n, 6) is on the
+    road (exact rule; ``s_m`` the unwrapped progress as the hint)."""
+    S = StateIndex
+    return road.footprint_on_road(states[:, S.X], states[:, S.Y], states[:, S.PSI], vehicle.length_m,
+                                  vehicle.width_m, s_hint=road.wrap_s(s_m))
+
+
+def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamples, counters: DriveCounters,
+             road: Road, vehicle: Vehicle, next_lap_s: float, goal_s: float):
+    """Drive one replanning period: execute the segment, count the laps, cut
+    at the finish line, check the footprint. Returns the index reached, the
+    next lap line, the status (None to go on) and the finish time."""
+    i_end, t, x, u, s = _execute_segment(executor, ref, n_rep)
+    if not len(t):
+        return i_end, next_lap_s, None, None
+    all_t = np.concatenate([[driven.t_s[-1][-1]], t])
+    all_s = np.concatenate([[driven.s_m[-1][-1]], s])
+    next_lap_s = _count_laps(road, counters, all_t, all_s, next_lap_s, goal_s)
+    status = finish_t = None
+    if all_s[-1] >= goal_s:
+        finish_t = _crossing_time(all_t, all_s, goal_s)
+        k = int(np.searchsorted(t, finish_t - 1e-12)) + 1
+        t, x, u, s = t[:k], x[:k], u[:k], s[:k]
+        status = "finished"
+    driven.append(t, x, u, s)
+    if not np.all(_footprint_on_road(road, vehicle, x, s)):
+        status, finish_t = "off_road", None
+    return i_end, next_lap_s, status, finish_t
+
+
+def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int) -> None:
+    """Plan from the state ``n_plan`` samples ahead on the committed
+    reference and commit the new plan from there, unless it fails or ends
+    before the committed one."""
+    i_pred = ref.i_now + n_plan
+    if i_pred > ref.last:
+        return
+    pred = State.from_arrays(ref.states[i_pred], ref.inputs[i_pred])
+    p = make_plan(pred, float(ref.t_s[i_pred]), float(ref.s_m[i_pred]), cycle)
+    # Never trade the committed plan for one that ends sooner: the old
+    # plan's remainder is known to be drivable, a shorter new plan may
+    # lead into a dead end sooner (the search can miss the old chain,
+    # since its cells are laid out around each new root).
+    if p.feasible and p.t_s[-1] + 1e-9 < ref.t_s[-1]:
+        counters.kept += 1
+        log.debug("cycle %d: new plan ends at %.2f s, before the committed one (%.2f s); kept the old",
+                  cycle, p.t_s[-1], ref.t_s[-1])
+    elif p.feasible:
+        ref.commit(p, i_pred)
 
 
 def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
@@ -248,37 +367,38 @@ def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
     return float(t[k - 1] + w * (t[k] - t[k - 1]))
 
 
-def _result(status, completed, finish_t, T, X, Uu, Sm, road, planner, plan_ms, replans, failed, plans, laps,
-            kept=0):
+def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, counters: DriveCounters,
+            road: Road, vehicle: Vehicle) -> DriveResult:
+    """The :class:`DriveResult` of the driven samples: exact Frenet
+    coordinates, the footprint check of every sample (a finish off the road
+    becomes ``off_road``), lap times and the figures."""
     S, U = StateIndex, InputIndex
-    t = np.concatenate(T); x = np.concatenate(X); u = np.concatenate(Uu); s_un = np.concatenate(Sm)
+    t, x, u, s_un = driven.arrays()
     s_ex, d_ex = road.to_frenet(x[:, S.X], x[:, S.Y], s_hint=road.wrap_s(s_un))
-    if road.closed:
-        s_ex = s_un + (np.mod(s_ex - s_un + 0.5 * road.length_m, road.length_m) - 0.5 * road.length_m)
+    s_ex = road.unwrap_progress(s_ex, s_un)
     traj = Trajectory(t, x[:, S.X], x[:, S.Y], x[:, S.PSI], x[:, S.V], x[:, S.BETA], x[:, S.R],
                       u[:, U.DELTA], u[:, U.LAM], s_ex, d_ex)
-    veh = getattr(planner, "vehicle", None)
-    on_road = True
-    if veh is not None:
-        on_road = bool(np.all(road.footprint_on_road(x[:, S.X], x[:, S.Y], x[:, S.PSI], veh.length_m,
-                                                     veh.width_m, s_hint=road.wrap_s(s_un))))
+    on_road = bool(np.all(_footprint_on_road(road, vehicle, x, s_un)))
     if status == "finished" and not on_road:
         status = "off_road"
+    laps = counters.lap_end_times_s
     return DriveResult(status=status, completed=status == "finished", on_road=on_road,
                        finish_time_s=finish_t if status == "finished" else None, trajectory=traj,
-                       plan_time_ms=np.asarray(plan_ms, dtype=float), replans=replans, failed_plans=failed,
-                       max_abs_beta_rad=traj.max_abs_beta_rad(),
-                       drift_time_share=traj.drift_time_share(DRIFT_THRESHOLD_RAD), plans=plans,
+                       plan_time_ms=np.asarray(counters.plan_time_ms, dtype=float), replans=counters.replans,
+                       failed_plans=counters.failed, max_abs_beta_rad=traj.max_abs_beta_rad(),
+                       drift_time_share=traj.drift_time_share(DRIFT_THRESHOLD_RAD), plans=counters.plans,
                        lap_times_s=tuple(np.diff(np.concatenate([[0.0], laps])).tolist()) if laps else (),
-                       kept_plans=kept)
+                       kept_plans=counters.kept)
 
 
 def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | Path | None = None,
-                   *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = ()) -> DriveResult:
+                   *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
+                   cache_dir: str | Path | None = None) -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
     shipped one); start at s = 0, d = 0, heading along the road, speed
-    ``v0_mps``, beta = r = 0.
+    ``v0_mps``, beta = r = 0. ``cache_dir``: folder of the ESM cache
+    (default: :func:`esm.manifold.default_cache_dir`).
 
     Raises:
         esm.common.errors.EsmError: unknown track, bad config, bad arguments.
@@ -297,6 +417,6 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
                            f"[{vehicle.v_min_mps}, {vehicle.v_max_mps}] m/s")
     config = load_planner_config(config_path)
     road = load_road(track)
-    manifold = load_or_build(vehicle, surface)
+    manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
     planner = Planner(manifold, road, vehicle, surface, config)
     return drive(planner, start_state(road, v0_mps), laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles)

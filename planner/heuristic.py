@@ -56,6 +56,7 @@ class EnvelopeBound:
         duration_s: primitive duration [s]; k_max: horizon in primitives.
         window_m: window over which |curvature| is averaged [m].
         width_share: share of the usable road width added to the radius.
+        beta_max_rad: corner speeds from the equilibria with |beta| up to this [rad].
         ds_m, dv_mps: table spacing; dt_s: integration step of the table.
     """
 
@@ -108,13 +109,18 @@ class EnvelopeBound:
         self._table = table
         self._s0, self._ds, self._dv = s[0], ds_m, dv_mps
 
-    def overspeed_mps(self, s_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
-        """Speed [m/s] above the braking envelope at the stations ``s_m``:
-        what even full braking cannot shed before the next corner's cap."""
+    def envelope_mps(self, s_m: np.ndarray) -> np.ndarray:
+        """The braking envelope [m/s] at the stations ``s_m`` [m] (unwrapped
+        ok), interpolated linearly in the table."""
         s = np.asarray(s_m, dtype=float)
         if self.road.closed:
             s = np.mod(s, self.road.length_m)
-        return np.maximum(0.0, np.asarray(v_mps, dtype=float) - np.interp(s, self._s, self.v_env))
+        return np.interp(s, self._s, self.v_env)
+
+    def overspeed_mps(self, s_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
+        """Speed [m/s] above the braking envelope at the stations ``s_m``:
+        what even full braking cannot shed before the next corner's cap."""
+        return np.maximum(0.0, np.asarray(v_mps, dtype=float) - self.envelope_mps(s_m))
 
     def distance(self, s_m: np.ndarray, v_mps: np.ndarray, k_rem: int) -> np.ndarray:
         """Bound [m] from stations ``s_m`` (unwrapped ok) at speeds ``v_mps``

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from esm.common.errors import ConfigError
-from esm.manifold import load_or_build
 from esm.params import load_surface, load_vehicle
 from planner.config import DEFAULT_CONFIG_PATH, load_planner_config
 from planner.drive import drive, start_state
@@ -17,9 +16,9 @@ from planner.search import PlanStats, Planner
 
 
 @pytest.fixture(scope="module")
-def planner():
+def planner(manifold):
     veh, sur = load_vehicle(), load_surface()
-    return Planner(load_or_build(veh, sur), load_road("uturn"), veh, sur, load_planner_config())
+    return Planner(manifold, load_road("uturn"), veh, sur, load_planner_config())
 
 
 class FlakyPlanner:

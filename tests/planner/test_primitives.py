@@ -3,16 +3,15 @@ import numpy as np
 import pytest
 
 from esm.limits import longitudinal_limits
-from esm.manifold import load_or_build
 from esm.params import load_surface, load_vehicle
 from planner.config import load_planner_config
 from planner.primitives import Family, PrimitiveLibrary, StartKey
 
 
 @pytest.fixture(scope="module")
-def lib():
+def lib(manifold):
     veh, sur = load_vehicle(), load_surface()
-    return PrimitiveLibrary(load_or_build(veh, sur), veh, sur, load_planner_config())
+    return PrimitiveLibrary(manifold, veh, sur, load_planner_config())
 
 
 def test_straight_family_at_top_speed(lib):

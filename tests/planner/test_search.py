@@ -4,7 +4,6 @@ import math
 import numpy as np
 import pytest
 
-from esm.manifold import load_or_build
 from esm.model import StateIndex
 from esm.params import load_surface, load_vehicle
 from planner.config import load_planner_config
@@ -17,9 +16,9 @@ S = StateIndex
 
 
 @pytest.fixture(scope="module")
-def setup():
+def setup(manifold):
     veh, sur = load_vehicle(), load_surface()
-    return veh, sur, load_or_build(veh, sur), load_planner_config()
+    return veh, sur, manifold, load_planner_config()
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +174,7 @@ def test_terminal_overspeed_cost_known_answer(setup):
                                   w_term_course_m_per_rad2=0.0))
     p = Planner(m, road, veh, sur, c)
     s = np.array([60.0, 60.0])
-    v_env = float(np.interp(60.0, p.envelope_bound._s, p.envelope_bound.v_env))
+    v_env = float(p.envelope_bound.envelope_mps(60.0))
     v = np.array([0.5 * v_env, 0.8 * v_env + 2.0])            # below the share; 2 m/s above it
     cost = p.terminal_cost_m(s, np.zeros(2), v, np.zeros(2), np.zeros(2))
     assert cost == pytest.approx([0.0, 3.0 * 4.0], abs=1e-9)

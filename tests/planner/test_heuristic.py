@@ -1,0 +1,88 @@
+"""The progress bounds of the heuristic against hand computations: the
+top-speed bound, and the corner-speed envelope on a straight and before a
+corner."""
+import math
+
+import numpy as np
+import pytest
+
+from esm.limits import longitudinal_limits
+from planner.heuristic import EnvelopeBound, TopSpeedBound, top_speed_distance_m
+from planner.road import road_from_segments, straight_road
+
+TS, K_MAX = 0.8, 3
+HALF_WIDTH = 5.0
+
+
+@pytest.fixture(scope="module")
+def limits(manifold):
+    return longitudinal_limits(manifold.vehicle, manifold.surface)
+
+
+def _envelope(road, manifold, limits, **kw):
+    veh = manifold.vehicle
+    return EnvelopeBound(road, manifold, limits.accel_max_mps2, limits.brake_max_mps2, veh.v_max_mps,
+                         veh.width_m, TS, K_MAX, **kw)
+
+
+def test_top_speed_distance_by_hand():
+    # From 10 m/s at 2 m/s^2 up to 20 m/s: 5 s accelerating (75 m), then 3 s at 20 m/s (60 m).
+    assert top_speed_distance_m(np.array([10.0]), 8.0, 2.0, 20.0)[0] == pytest.approx(135.0, abs=1e-12)
+    # Not reaching v_max: v0 t + a t^2 / 2.
+    assert top_speed_distance_m(np.array([10.0]), 2.0, 2.0, 20.0)[0] == pytest.approx(24.0, abs=1e-12)
+    # Above v_max it is held at v_max.
+    assert top_speed_distance_m(np.array([25.0]), 2.0, 2.0, 20.0)[0] == pytest.approx(40.0, abs=1e-12)
+    bound = TopSpeedBound(2.0, 20.0, 0.5)
+    assert bound.distance(0.0, 10.0, 4)[()] == pytest.approx(10.0 * 2.0 + 4.0, abs=1e-12)
+
+
+def test_envelope_on_a_straight_is_the_top_speed_bound(manifold, limits):
+    road = straight_road(300.0, 2 * HALF_WIDTH)
+    env = _envelope(road, manifold, limits)
+    v_max = manifold.vehicle.v_max_mps
+    assert np.all(env.v_env == v_max)
+    assert np.all(env.envelope_mps(np.linspace(0.0, 300.0, 31)) == v_max)
+    a = limits.accel_max_mps2
+    s = np.array([0.0, 50.0, 120.0])
+    for k in range(1, K_MAX + 1):
+        for v in (0.0, 10.0, 20.5, v_max):          # on the table's speed grid (0.5 m/s)
+            exact = top_speed_distance_m(np.full(3, v), k * TS, a, v_max)
+            # Trapezoid integration at 0.05 s: exact but for the step that reaches v_max.
+            assert env.distance(s, np.full(3, v), k) == pytest.approx(exact, abs=0.5 * a * 0.05 ** 2)
+        # Between grid speeds, linear interpolation of a distance quadratic in v0.
+        exact = top_speed_distance_m(np.full(3, 12.3), k * TS, a, v_max)
+        assert env.distance(s, np.full(3, 12.3), k) == pytest.approx(exact, abs=0.5 ** 2 / (8 * a) + 0.01)
+    assert np.all(env.overspeed_mps(s, np.full(3, v_max)) == 0.0)
+
+
+@pytest.mark.parametrize("width_share", [0.0, 1.0])
+def test_envelope_before_a_corner_is_the_braking_parabola(manifold, limits, width_share):
+    radius = 30.0
+    # The arc starts at s = 100.5 m, between two table stations (1 m apart,
+    # from -200 m); with a 1 m window the curvature average covers
+    # [s - 1, s + 1], so s = 102 m is the first station with the full 1/R.
+    road = road_from_segments("corner", [{"straight": {"length_m": 100.5}},
+                                         {"arc": {"radius_m": radius, "angle_deg": 180.0, "direction": "left"}},
+                                         {"straight": {"length_m": 100.0}}],
+                              closed=False, width_left_m=HALF_WIDTH, width_right_m=HALF_WIDTH)
+    env = _envelope(road, manifold, limits, window_m=1.0, width_share=width_share)
+    veh = manifold.vehicle
+    usable = 2 * HALF_WIDTH - veh.width_m
+    radii, v_top = manifold.steady_top_speed()
+    v_c = float(np.interp(radius + width_share * usable, radii, v_top))
+    assert 5.0 < v_c < veh.v_max_mps
+    # On the arc: the ESM's steady top speed at the (widened) radius.
+    s_arc = 100.5 + radius * math.pi * np.array([0.3, 0.5, 0.7])
+    assert env.envelope_mps(s_arc) == pytest.approx(np.full(3, v_c), rel=1e-9)
+    # Before it: the braking parabola from the first full-curvature station.
+    s_c, b = 102.0, limits.brake_max_mps2
+    s = np.arange(70.0, 101.0, 1.0)
+    parabola = np.sqrt(v_c ** 2 + 2.0 * b * (s_c - s))
+    assert np.all(parabola < veh.v_max_mps)
+    assert env.envelope_mps(s) == pytest.approx(parabola, rel=1e-9)
+    # Far before it: the top speed; the parabola meets it where v_max^2 = v_c^2 + 2 b (s_c - s).
+    s_meet = s_c - (veh.v_max_mps ** 2 - v_c ** 2) / (2.0 * b)
+    far = np.arange(-20.0, np.floor(s_meet) - 1.0, 5.0)
+    assert np.all(env.envelope_mps(far) == veh.v_max_mps)
+    # Overspeed: what exceeds the envelope at the station.
+    assert env.overspeed_mps(np.array([90.0]), np.array([parabola[20] + 1.5]))[0] == pytest.approx(1.5, rel=1e-9)
