@@ -77,7 +77,10 @@ def _run_drive(args: argparse.Namespace) -> int:
         raise PlannerError(f"--v0 must be a positive speed in m/s, got {v0}")
     out = Path(args.out) if args.out else Path("out") / "drive" / re.sub(r"[^A-Za-z0-9_.-]+", "_", road.name)
     logging.getLogger("planner.drive").setLevel(logging.INFO)      # lap progress on stderr
-    result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True,
+    s_last = road.length_m if road.closed else road.finish_s_m
+    if not (math.isfinite(args.s0) and 0.0 <= args.s0 < s_last):
+        raise PlannerError(f"--s0 must be an arc length on the road, in [0, {s_last:.3f}) m, got {args.s0}")
+    result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True, s0_m=args.s0,
                             tree_cycles=None)
     pt = result.plan_time_ms
     summary = {
@@ -88,7 +91,8 @@ def _run_drive(args: argparse.Namespace) -> int:
         "plan_time_ms": {"median": float(np.median(pt)) if len(pt) else None,
                          "p95": float(np.percentile(pt, 95)) if len(pt) else None,
                          "max": float(np.max(pt)) if len(pt) else None},
-        "replans": result.replans, "failed_plans": result.failed_plans,
+        "s0_m": args.s0, "replans": result.replans, "failed_plans": result.failed_plans,
+        "unsafe_plans": result.unsafe_plans, "family_share": result.family_share,
         "config": config.to_dict(), "config_file": str(args.config) if args.config else "planner/configs/default.yaml",
     }
     try:
@@ -117,6 +121,8 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--track", required=True, metavar="NAME|FILE",
                    help="shipped track name (e.g. uturn) or path to a .yaml or .csv track file")
     p.add_argument("--v0", type=float, metavar="MPS", help="start speed [m/s] (default 12 open, 13 closed)")
+    p.add_argument("--s0", type=float, default=0.0, metavar="M",
+                   help="start arc length on the centreline [m] (default 0); a closed lap ends there again")
     p.add_argument("--laps", type=int, default=1, metavar="N", help="laps of a closed track (default 1)")
     p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml)")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")

@@ -24,6 +24,7 @@ from esm.params import Vehicle
 from planner.config import PlannerConfig
 from planner.errors import PlannerError
 from planner.road import Road
+from planner.primitives import Family
 from planner.search import Plan
 from planner.state import State
 from planner.trajectory import Trajectory
@@ -75,6 +76,10 @@ class DriveResult:
         replans: number of planning cycles (the first plan included).
         failed_plans: cycles that found no feasible plan.
         kept_plans: cycles whose new plan ended before the committed one, which was kept.
+        unsafe_plans: cycles whose plan had no recovery at its end (fail-safe
+            tail) and was not committed.
+        family_share: share of the driven time on each primitive family
+            (``esm``, ``straight``, ``bicycle``, ``transient``).
         max_abs_beta_rad: largest |beta| driven [rad].
         drift_time_share: share of time with |beta| > 0.4 rad.
         plans: per-cycle plans (only if asked for), each with the time it took over.
@@ -94,6 +99,8 @@ class DriveResult:
     plans: list = dataclasses.field(default_factory=list)
     lap_times_s: tuple = ()
     kept_plans: int = 0
+    unsafe_plans: int = 0
+    family_share: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -139,16 +146,20 @@ class DriveCounters:
         plan_time_ms: wall time of each planning cycle [ms].
         replans: planning cycles (the first plan included).
         failed: cycles without a feasible plan.
+        unsafe: cycles whose plan failed the fail-safe tail and was not committed.
         kept: cycles whose new plan ended before the committed one (kept).
         plans: the plans, when they are kept.
+        family_steps: integration steps driven on each primitive family.
         lap_end_times_s: time of each crossing of the start line [s].
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
     replans: int = 0
     failed: int = 0
+    unsafe: int = 0
     kept: int = 0
     plans: list = dataclasses.field(default_factory=list)
+    family_steps: dict = dataclasses.field(default_factory=dict)
     lap_end_times_s: list[float] = dataclasses.field(default_factory=list)
 
 
@@ -160,11 +171,12 @@ class _Reference:
     states: np.ndarray
     inputs: np.ndarray
     s_m: np.ndarray
+    family: np.ndarray
     i_now: int = 0
 
     @classmethod
     def of(cls, plan: Plan) -> "_Reference":
-        return cls(plan.t_s, plan.states, plan.inputs, plan.s_m)
+        return cls(plan.t_s, plan.states, plan.inputs, plan.s_m, _sample_families(plan))
 
     @property
     def last(self) -> int:
@@ -178,7 +190,17 @@ class _Reference:
         self.states = np.concatenate([self.states[keep], plan.states])
         self.inputs = np.concatenate([self.inputs[keep], plan.inputs])
         self.s_m = np.concatenate([self.s_m[keep], plan.s_m])
+        self.family = np.concatenate([self.family[keep], _sample_families(plan)])
         self.i_now = 0
+
+
+def _sample_families(plan: Plan) -> np.ndarray:
+    """(N,) the primitive family that produced each sample of ``plan`` (the
+    root sample counts with the first primitive)."""
+    if plan.depth == 0:
+        return np.full(len(plan.t_s), -1, dtype=np.int8)
+    m = (len(plan.t_s) - 1) // plan.depth
+    return np.concatenate([plan.families[:1], np.repeat(plan.families, m)]).astype(np.int8)
 
 
 def start_state(road: Road, v0_mps: float, s_m: float = 0.0, d_m: float = 0.0) -> State:
@@ -222,10 +244,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     dt = timing.integration_step_s
     n_rep = int(round(timing.replan_period_s / dt))
     n_plan = int(round(timing.planning_time_s / dt))
-    goal_s = road.length_m * laps if road.closed else road.finish_s_m
-    if max_time_s is None:
-        max_time_s = 30.0 + goal_s / 3.0
     s_start = _start_progress(road, start)
+    goal_s = s_start + road.length_m * laps if road.closed else road.finish_s_m
+    if max_time_s is None:
+        max_time_s = 30.0 + (goal_s - s_start) / 3.0
     counters = DriveCounters()
     driven = DrivenSamples.at_start(start, s_start)
 
@@ -254,7 +276,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             status = "time_limit"
             break
         cycle += 1
-        _replan(make_plan, ref, counters, n_plan, cycle)
+        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=vehicle)
 
 
@@ -290,7 +312,7 @@ def _execute_segment(executor: Executor, ref: _Reference, n_rep: int):
     seg = slice(ref.i_now + 1, i_end + 1)
     t = ref.t_s[seg]
     x, u = executor.execute(t, ref.states[seg], ref.inputs[seg])
-    return i_end, t, x, u, ref.s_m[seg]
+    return i_end, t, x, u, ref.s_m[seg], ref.family[seg]
 
 
 def _count_laps(road: Road, counters: DriveCounters, t: np.ndarray, s: np.ndarray, next_lap_s: float,
@@ -318,7 +340,7 @@ def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamp
     """Drive one replanning period: execute the segment, count the laps, cut
     at the finish line, check the footprint. Returns the index reached, the
     next lap line, the status (None to go on) and the finish time."""
-    i_end, t, x, u, s = _execute_segment(executor, ref, n_rep)
+    i_end, t, x, u, s, fam = _execute_segment(executor, ref, n_rep)
     if not len(t):
         return i_end, next_lap_s, None, None
     all_t = np.concatenate([[driven.t_s[-1][-1]], t])
@@ -328,18 +350,25 @@ def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamp
     if all_s[-1] >= goal_s:
         finish_t = _crossing_time(all_t, all_s, goal_s)
         k = int(np.searchsorted(t, finish_t - 1e-12)) + 1
-        t, x, u, s = t[:k], x[:k], u[:k], s[:k]
+        t, x, u, s, fam = t[:k], x[:k], u[:k], s[:k], fam[:k]
         status = "finished"
     driven.append(t, x, u, s)
+    for f, n in zip(*np.unique(fam, return_counts=True)):
+        if f >= 0:
+            name = Family(int(f)).name.lower()
+            counters.family_steps[name] = counters.family_steps.get(name, 0) + int(n)
     if not np.all(_footprint_on_road(road, vehicle, x, s)):
         status, finish_t = "off_road", None
     return i_end, next_lap_s, status, finish_t
 
 
-def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int) -> None:
+def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
+            n_rep_next: int) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
-    reference and commit the new plan from there, unless it fails or ends
-    before the committed one."""
+    reference and commit the new plan from there, unless it fails, ends
+    before the committed one, or fails the fail-safe tail while the committed
+    one still lasts more than ``n_rep_next`` samples (past the next cycle's
+    switch)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
@@ -353,6 +382,12 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
         counters.kept += 1
         log.debug("cycle %d: new plan ends at %.2f s, before the committed one (%.2f s); kept the old",
                   cycle, p.t_s[-1], ref.t_s[-1])
+    elif p.feasible and not p.tail_safe and ref.last - ref.i_now > n_rep_next:
+        # Fail-safe tail: the plan's end has no recovery; keep the committed
+        # plan while it lasts beyond the next cycle.
+        counters.unsafe += 1
+        log.info("cycle %d (t = %.2f s): plan without a recovery at its end; kept the committed one",
+                 cycle, p.t_s[0])
     elif p.feasible:
         ref.commit(p, i_pred)
 
@@ -388,16 +423,23 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        failed_plans=counters.failed, max_abs_beta_rad=traj.max_abs_beta_rad(),
                        drift_time_share=traj.drift_time_share(DRIFT_THRESHOLD_RAD), plans=counters.plans,
                        lap_times_s=tuple(np.diff(np.concatenate([[0.0], laps])).tolist()) if laps else (),
-                       kept_plans=counters.kept)
+                       kept_plans=counters.kept, unsafe_plans=counters.unsafe,
+                       family_share=_shares(counters.family_steps))
+
+
+def _shares(steps: dict) -> dict:
+    """Share of the driven integration steps per primitive family."""
+    total = sum(steps.values())
+    return {k: steps[k] / total for k in sorted(steps)} if total else {}
 
 
 def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | Path | None = None,
                    *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
-                   cache_dir: str | Path | None = None) -> DriveResult:
+                   cache_dir: str | Path | None = None, s0_m: float = 0.0) -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
-    shipped one); start at s = 0, d = 0, heading along the road, speed
-    ``v0_mps``, beta = r = 0. ``cache_dir``: folder of the ESM cache
+    shipped one); start at s = ``s0_m`` (default 0), d = 0, heading along the
+    road, speed ``v0_mps``, beta = r = 0; a closed lap ends back at ``s0_m``. ``cache_dir``: folder of the ESM cache
     (default: :func:`esm.manifold.default_cache_dir`).
 
     Raises:
@@ -417,6 +459,9 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
                            f"[{vehicle.v_min_mps}, {vehicle.v_max_mps}] m/s")
     config = load_planner_config(config_path)
     road = load_road(track)
+    s_last = road.length_m if road.closed else road.finish_s_m
+    if not (isinstance(s0_m, (int, float)) and math.isfinite(s0_m) and 0.0 <= s0_m < s_last):
+        raise PlannerError(f"s0 = {s0_m} m: the start must lie on the road, in [0, {s_last:.3f}) m")
     manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
     planner = Planner(manifold, road, vehicle, surface, config)
-    return drive(planner, start_state(road, v0_mps), laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles)
+    return drive(planner, start_state(road, v0_mps, s_m=float(s0_m)), laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles)
