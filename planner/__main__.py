@@ -118,7 +118,8 @@ def _add_drive(subparsers) -> None:
                    help="shipped track name (e.g. uturn) or path to a .yaml or .csv track file")
     p.add_argument("--v0", type=float, metavar="MPS", help="start speed [m/s] (default 12 open, 13 closed)")
     p.add_argument("--laps", type=int, default=1, metavar="N", help="laps of a closed track (default 1)")
-    p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml)")
+    p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml); a file may "
+                        "start with 'base: default' and give only the keys it changes")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")
     p.set_defaults(func=_run_drive)
 

@@ -109,13 +109,16 @@ class EnvelopeBound:
         self._table = table
         self._s0, self._ds, self._dv = s[0], ds_m, dv_mps
 
+    def _table_s(self, s_m: np.ndarray) -> np.ndarray:
+        """Stations [m] as the table is looked up: modulo the lap on a closed
+        road (the table spans the laps before and after, so it holds them)."""
+        s = np.asarray(s_m, dtype=float)
+        return np.mod(s, self.road.length_m) if self.road.closed else s
+
     def envelope_mps(self, s_m: np.ndarray) -> np.ndarray:
         """The braking envelope [m/s] at the stations ``s_m`` [m] (unwrapped
         ok), interpolated linearly in the table."""
-        s = np.asarray(s_m, dtype=float)
-        if self.road.closed:
-            s = np.mod(s, self.road.length_m)
-        return np.interp(s, self._s, self.v_env)
+        return np.interp(self._table_s(s_m), self._s, self.v_env)
 
     def overspeed_mps(self, s_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
         """Speed [m/s] above the braking envelope at the stations ``s_m``:
@@ -125,9 +128,7 @@ class EnvelopeBound:
     def distance(self, s_m: np.ndarray, v_mps: np.ndarray, k_rem: int) -> np.ndarray:
         """Bound [m] from stations ``s_m`` (unwrapped ok) at speeds ``v_mps``
         with ``k_rem`` primitives to go (bilinear in the table)."""
-        s = np.asarray(s_m, dtype=float)
-        if self.road.closed:
-            s = np.mod(s, self.road.length_m)
+        s = self._table_s(s_m)
         t = self._table[k_rem]
         fs = np.clip((s - self._s0) / self._ds, 0.0, t.shape[0] - 1.000001)
         fv = np.clip(np.asarray(v_mps, dtype=float) / self._dv, 0.0, t.shape[1] - 1.000001)
