@@ -124,7 +124,8 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--s0", type=float, default=0.0, metavar="M",
                    help="start arc length on the centreline [m] (default 0); a closed lap ends there again")
     p.add_argument("--laps", type=int, default=1, metavar="N", help="laps of a closed track (default 1)")
-    p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml)")
+    p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml); a file may "
+                        "start with 'base: default' and give only the keys it changes")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")
     p.set_defaults(func=_run_drive)
 
