@@ -84,7 +84,6 @@ class PrimitiveBatch:
         v_mps, beta_rad, r_radps, delta_rad, lam: (C,) end dynamic state and inputs.
         x_m, y_m, psi_rad: (C,) end pose relative to the start.
         xc_m, yc_m, psic_rad: (C, K) poses at the check sub-steps.
-        change_cost_m: (C,) weighted cost of the change of (v, beta, r) [m].
         stray_m: (C,) largest distance of a footprint corner, at any
             integration step, from the chord between the two road checks
             around it [m] (see :meth:`PrimitiveLibrary._between_checks`).
@@ -103,7 +102,6 @@ class PrimitiveBatch:
     xc_m: np.ndarray
     yc_m: np.ndarray
     psic_rad: np.ndarray
-    change_cost_m: np.ndarray
     stray_m: np.ndarray
     chord_m: np.ndarray
 
@@ -379,10 +377,6 @@ class PrimitiveLibrary:
         X = np.zeros_like(V); Y = np.zeros_like(V)
         X[:, 1:] = np.cumsum((vx[:, 1:] + vx[:, :-1]) * half_dt, axis=1)
         Y[:, 1:] = np.cumsum((vy[:, 1:] + vy[:, :-1]) * half_dt, axis=1)
-        dv, db, dr = V[:, -1] - k.v_mps, B[:, -1] - k.beta_rad, R[:, -1] - k.r_radps
-        change = cfg.costs.w_dv_m_per_mps2 * dv ** 2 + cfg.costs.w_dbeta_m_per_rad2 * db ** 2 + cfg.costs.w_dr_m_per_radps2 * dr ** 2
-        if not cfg.costs.augmentations_enabled:
-            change = np.zeros_like(change)
         # End states of the ramp families lie on the lattices already.
         ends = (V[:, -1].copy(), B[:, -1].copy(), R[:, -1].copy())
         tr = self._transient(k)
@@ -393,7 +387,6 @@ class PrimitiveLibrary:
             X, Y, psi = (np.vstack([A, st[:, :, i]]) for A, i in ((X, S.X), (Y, S.Y), (psi, S.PSI)))
             V, B, R = (np.vstack([A, st[:, :, i]]) for A, i in ((V, S.V), (B, S.BETA), (R, S.R)))
             Dl, Lm = np.vstack([Dl, tD]), np.vstack([Lm, tL])
-            change = np.concatenate([change, np.zeros(n)])
             # The model's end states are snapped to the lattices, so that the
             # children of a transient child share starts (and the cache).
             p = cfg.primitives
@@ -406,7 +399,7 @@ class PrimitiveLibrary:
             family=fam, v_mps=ends[0], beta_rad=ends[1], r_radps=ends[2],
             delta_rad=Dl[:, -1].copy(), lam=Lm[:, -1].copy(), x_m=X[:, -1].copy(), y_m=Y[:, -1].copy(),
             psi_rad=psi[:, -1].copy(), xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci],
-            change_cost_m=change, stray_m=dev, chord_m=chord)
+            stray_m=dev, chord_m=chord)
         if not fine:
             return batch, None
         return batch, (X, Y, psi, V, B, R, Dl, Lm)
