@@ -13,8 +13,6 @@ def scenario_parser(prog: str, description: str, out_default: str) -> argparse.A
     ap.add_argument("--track", required=True, help="shipped track name or a .yaml/.csv track file")
     ap.add_argument("--v0", type=float, default=None, metavar="MPS",
                     help="start speed, m/s (default 12 on open tracks, 13 on closed)")
-    ap.add_argument("--s0", type=float, default=0.0, metavar="M",
-                    help="start arc length on the centreline, m (default 0); a closed lap ends there again")
     ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default: one per metre)")
     ap.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output folder (default {out_default})")
     ap.add_argument("--config", type=Path, default=None, metavar="YAML",

@@ -25,6 +25,8 @@ PROG = "ocp.solve"
 
 def parser() -> argparse.ArgumentParser:
     ap = scenario_parser(PROG, "Minimum-time OCP of a scenario.", "out/ocp/<track>")
+    ap.add_argument("--s0", type=float, default=0.0, metavar="M",
+                    help="start arc length on the centreline, m (default 0); a closed lap ends there again")
     ap.add_argument("--d0", type=float, default=0.0, metavar="M", help="start lateral offset, m (default 0)")
     return ap
 
