@@ -161,6 +161,10 @@ class PrimitivesConfig:
                                     doc="time over which the transient inputs ramp from the start's to the target")
     transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                           doc="transient children ending with a larger |side-slip| are dropped")
+    transient_rk4_step_s: float = field(float, "s", positive=True,
+                                        doc="RK4 step of the transient rollouts, a whole multiple of "
+                                            "'timing.integration_step_s'; the output samples between RK4 "
+                                            "nodes are cubic Hermite interpolated")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -278,7 +282,11 @@ class PlannerConfig:
         if not _is_multiple(self.timing.primitive_duration_s, h):
             raise ConfigError(f"{where}: field 'timing.primitive_duration_s' must be a whole multiple of "
                               f"'primitives.bicycle_dt_s'")
-        ramp = self.primitives.transient_ramp_s
+        ramp, rk = self.primitives.transient_ramp_s, self.primitives.transient_rk4_step_s
+        if not (_is_multiple(rk, dt) and _is_multiple(ramp, rk) and _is_multiple(self.timing.primitive_duration_s, rk)):
+            raise ConfigError(f"{where}: field 'primitives.transient_rk4_step_s' [s] must be a whole multiple of "
+                              f"'timing.integration_step_s' ({dt} s) and divide 'primitives.transient_ramp_s' "
+                              f"({ramp} s) and 'timing.primitive_duration_s', got {rk}")
         if not _is_multiple(ramp, dt) or ramp > self.timing.primitive_duration_s + 1e-12:
             raise ConfigError(f"{where}: field 'primitives.transient_ramp_s' [s] must be a whole multiple of "
                               f"'timing.integration_step_s' ({dt} s) and at most 'timing.primitive_duration_s', "

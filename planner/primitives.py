@@ -145,10 +145,14 @@ class PrimitiveLibrary:
         config: planner settings.
         limits: longitudinal limits (computed from the model if not given).
         max_cache_entries: the cache is cleared when it grows beyond this.
+        compiled: compile the transient rollouts to C (cached on disk, see
+            :mod:`esm.common.compiled`); False runs them in CasADi's virtual
+            machine. The children are the same either way, bit for bit.
     """
 
     def __init__(self, manifold: Manifold, vehicle: Vehicle, surface: Surface, config: PlannerConfig,
-                 limits: LongitudinalLimits | None = None, max_cache_entries: int = 20000):
+                 limits: LongitudinalLimits | None = None, max_cache_entries: int = 20000,
+                 compiled: bool = True):
         self.config = config
         self.vehicle = vehicle
         self.surface = surface
@@ -167,6 +171,10 @@ class PrimitiveLibrary:
         dl = np.union1d(np.linspace(vehicle.lam_min, vehicle.lam_max, cfg.primitives.feasibility_n_lam),
                         [0.0] if vehicle.lam_min <= 0.0 <= vehicle.lam_max else [])
         self._input_grid = (du, dl)
+        #: Lever [m] that scales a yaw-acceleration gap to m/s^2 in :meth:`ramp_inputs`: the
+        #: wheelbase (measured on U-turn plans: a shorter lever, such as the radius of
+        #: gyration, leaves larger heading errors, a longer one gains little).
+        self._yaw_lever_m = float(vehicle.wheelbase_m)
         self.dv_up_max = self.limits.accel_max_mps2 * cfg.primitives.accel_limit_scale * self.Ts
         self.dv_down_max = self.limits.brake_max_mps2 * cfg.primitives.brake_limit_scale * self.Ts
         # Target pattern, in lattice steps.
@@ -198,10 +206,13 @@ class PrimitiveLibrary:
         self.transient: TransientModel | None = None
         if p.transient_enabled:
             ramp_steps = int(round(p.transient_ramp_s / self.dt))
-            self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps)
             D, L = np.meshgrid(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, p.transient_n_delta),
                                np.linspace(vehicle.lam_min, vehicle.lam_max, p.transient_n_lam), indexing="ij")
             self._transient_targets = (D.ravel(), L.ravel())
+            # Every batch has the grid plus the hold: that size is compiled.
+            substeps = int(round(p.transient_rk4_step_s / self.dt))
+            self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps,
+                                            compiled_batch=D.size + 1 if compiled else None, substeps=substeps)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -301,13 +312,50 @@ class PrimitiveLibrary:
             ok[idx] = np.min(gx * gx + gy * gy, axis=(1, 2)) <= tol2
         return ok
 
-    def _bicycle(self, k: StartKey):
-        """Bicycle family: (delta, lam, V, B, R) with V, B, R of shape (C, M+1)."""
+    def _ramp_residual(self, v, b, r, dv, db, dr, delta, lam) -> np.ndarray:
+        """(..., 3) gap [m/s^2] between the model's derivatives at ``(v, b,
+        r)`` under ``(delta, lam)`` and the ramp's ``(dv, db, dr)``: along
+        the path ``v' - dv``, across it ``v (beta' - db)``, and the yaw
+        acceleration gap times the wheelbase."""
+        dyn = dynamics(self.vehicle, self.surface, v, b, r, delta, lam)
+        return np.stack([dyn.v_dot - dv, v * (dyn.beta_dot - db), (dyn.r_dot - dr) * self._yaw_lever_m], axis=-1)
+
+    def ramp_inputs(self, V: np.ndarray, B: np.ndarray, R: np.ndarray, iterations: int = 8):
+        """Inputs ``(delta, lam)`` (M+1,) that drive a linear ramp of ``(v,
+        beta, r)`` (M+1,) on the full model: at each sample, the admissible
+        input whose derivatives come nearest the ramp's (least squares of
+        :meth:`_ramp_residual`), from the best point of the drivability
+        check's input grid, refined by projected Gauss-Newton steps."""
+        veh = self.vehicle
+        dv, db, dr = ((A[-1] - A[0]) / self.Ts for A in (V, B, R))
+        du, dl = self._input_grid
+        s3 = (slice(None), None, None)
+        g = self._ramp_residual(V[s3], B[s3], R[s3], dv, db, dr, du[:, None], dl[None, :])
+        best = np.argmin(np.sum(g * g, axis=-1).reshape(len(V), -1), axis=1)
+        delta, lam = du[best // len(dl)].astype(float), dl[best % len(dl)].astype(float)
+        lo, hi = np.array([-veh.delta_max_rad, veh.lam_min]), np.array([veh.delta_max_rad, veh.lam_max])
+        u = np.column_stack([delta, lam])
+        eps = 1e-6
+        for _ in range(iterations):
+            e = self._ramp_residual(V, B, R, dv, db, dr, u[:, 0], u[:, 1])
+            J = np.stack([(self._ramp_residual(V, B, R, dv, db, dr, u[:, 0] + eps, u[:, 1]) - e) / eps,
+                          (self._ramp_residual(V, B, R, dv, db, dr, u[:, 0], u[:, 1] + eps) - e) / eps], axis=-1)
+            JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-9 * np.eye(2)
+            step = np.linalg.solve(JtJ, -np.einsum("nki,nk->ni", J, e)[..., None])[..., 0]
+            u_new = np.clip(u + step, lo, hi)
+            better = np.sum(self._ramp_residual(V, B, R, dv, db, dr, u_new[:, 0], u_new[:, 1]) ** 2, axis=-1) \
+                <= np.sum(e * e, axis=-1)
+            u = np.where(better[:, None], u_new, u)
+        return u[:, 0], u[:, 1]
+
+    def _bicycle(self, k: StartKey, inputs: tuple[np.ndarray, np.ndarray] | None = None):
+        """Bicycle family: (delta, lam, V, B, R) with V, B, R of shape (C, M+1),
+        for the configured inputs (or the given ``(delta, lam)`` arrays)."""
         cfg = self.config
         if (self.bicycle_inputs is None or abs(k.beta_rad) >= cfg.primitives.bicycle_beta_lin_rad
                 or abs(k.r_radps) >= cfg.primitives.bicycle_r_lin_radps):
             return None
-        delta, lam = self.bicycle_inputs
+        delta, lam = self.bicycle_inputs if inputs is None else inputs
         n = len(delta)
         h = cfg.primitives.bicycle_dt_s
         nb = int(round(self.Ts / h))
@@ -340,18 +388,11 @@ class PrimitiveLibrary:
               & (a_lat <= self.bicycle_a_lat_max))
         return delta[ok], lam[ok], interp(Vb)[ok], interp(Bb)[ok], interp(Rb)[ok]
 
-    def _compute(self, k: StartKey, fine: bool):
-        """All children of ``k`` at every integration step (the same code
-        path whether the fine samples are kept or only the check sub-steps,
-        so both agree bit for bit)."""
+    def _compute(self, k: StartKey) -> PrimitiveBatch:
+        """All children of ``k``: end states, check sub-steps, strays."""
         cfg = self.config
-        tau = np.arange(self.M + 1) / self.M                               # (M+1,)
         fam, v1, b1, r1, d1, ls, l1 = self._ramp_targets(k)
-        V = k.v_mps + (v1 - k.v_mps)[:, None] * tau
-        B = k.beta_rad + (b1 - k.beta_rad)[:, None] * tau
-        R = k.r_radps + (r1 - k.r_radps)[:, None] * tau
-        Dl = k.delta_rad + (d1 - k.delta_rad)[:, None] * tau
-        Lm = ls[:, None] + (l1 - ls)[:, None] * tau
+        V, B, R, Dl, Lm = self._ramps(k, v1, b1, r1, d1, ls, l1)
         bike = self._bicycle(k)
         if bike is not None:
             bd, bl, bV, bB, bR = bike
@@ -370,13 +411,7 @@ class PrimitiveLibrary:
         feasible = self.drivable(V, B, R)
         if not np.all(feasible):
             fam, V, B, R, Dl, Lm = fam[feasible], V[feasible], B[feasible], R[feasible], Dl[feasible], Lm[feasible]
-        half_dt = 0.5 * self.dt
-        psi = np.zeros_like(R)
-        psi[:, 1:] = np.cumsum((R[:, 1:] + R[:, :-1]) * half_dt, axis=1)
-        vx, vy = kinematics(V, B, psi)                                   # MODEL.md eq. 1
-        X = np.zeros_like(V); Y = np.zeros_like(V)
-        X[:, 1:] = np.cumsum((vx[:, 1:] + vx[:, :-1]) * half_dt, axis=1)
-        Y[:, 1:] = np.cumsum((vy[:, 1:] + vy[:, :-1]) * half_dt, axis=1)
+        X, Y, psi = self._poses(V, B, R)
         # End states of the ramp families lie on the lattices already.
         ends = (V[:, -1].copy(), B[:, -1].copy(), R[:, -1].copy())
         tr = self._transient(k)
@@ -400,9 +435,30 @@ class PrimitiveLibrary:
             delta_rad=Dl[:, -1].copy(), lam=Lm[:, -1].copy(), x_m=X[:, -1].copy(), y_m=Y[:, -1].copy(),
             psi_rad=psi[:, -1].copy(), xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci],
             stray_m=dev, chord_m=chord)
-        if not fine:
-            return batch, None
-        return batch, (X, Y, psi, V, B, R, Dl, Lm)
+        return batch
+
+    def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
+        """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the
+        targets, and of the inputs from ``(k.delta, ls)`` to ``(d1, l1)``."""
+        tau = np.arange(self.M + 1) / self.M                               # (M+1,)
+        V = k.v_mps + (v1 - k.v_mps)[:, None] * tau
+        B = k.beta_rad + (b1 - k.beta_rad)[:, None] * tau
+        R = k.r_radps + (r1 - k.r_radps)[:, None] * tau
+        Dl = k.delta_rad + (d1 - k.delta_rad)[:, None] * tau
+        Lm = ls[:, None] + (l1 - ls)[:, None] * tau
+        return V, B, R, Dl, Lm
+
+    def _poses(self, V: np.ndarray, B: np.ndarray, R: np.ndarray):
+        """Pose ``(X, Y, psi)`` (C, M+1) relative to the start, from the
+        dynamic states by the trapezoid rule (MODEL.md eq. 1)."""
+        half_dt = 0.5 * self.dt
+        psi = np.zeros_like(R)
+        psi[:, 1:] = np.cumsum((R[:, 1:] + R[:, :-1]) * half_dt, axis=1)
+        vx, vy = kinematics(V, B, psi)
+        X = np.zeros_like(V); Y = np.zeros_like(V)
+        X[:, 1:] = np.cumsum((vx[:, 1:] + vx[:, :-1]) * half_dt, axis=1)
+        Y[:, 1:] = np.cumsum((vy[:, 1:] + vy[:, :-1]) * half_dt, axis=1)
+        return X, Y, psi
 
     def _transient(self, k: StartKey):
         """Transient family: ``(states (C, M+1, 6), delta (C, M+1), lam (C, M+1))``
@@ -459,11 +515,39 @@ class PrimitiveLibrary:
         self.cache_misses += 1
         if len(self._cache) >= self._max_cache:
             self._cache.clear()
-        batch, _ = self._compute(k, fine=False)
+        batch = self._compute(k)
         self._cache[k] = batch
         return batch
 
     def fine(self, k: StartKey, index: int) -> FineSamples:
-        """Child ``index`` of start ``k`` at every integration step."""
-        _, arrays = self._compute(k, fine=True)
-        return FineSamples(*(np.array(a[index]) for a in arrays))
+        """Child ``index`` of start ``k`` at every integration step.
+
+        Only that child is recomputed, from what its batch row holds (family,
+        end state, end inputs): the same arithmetic as in the batch, so the
+        samples at the check sub-steps and the end agree with the batch.
+        """
+        b = self.batch(k)
+        fam = Family(int(b.family[index]))
+        one = lambda a: np.array([a[index]])
+        if fam == Family.TRANSIENT:
+            ro = self.transient.rollouts(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam,
+                                         one(b.delta_rad), one(b.lam))
+            st = ro.states[0]
+            return FineSamples(st[:, S.X], st[:, S.Y], st[:, S.PSI], st[:, S.V], st[:, S.BETA], st[:, S.R],
+                               ro.delta_rad[0], ro.lam[0])
+        if fam == Family.BICYCLE:
+            _, _, V, B, R = self._bicycle(k, (one(b.delta_rad), one(b.lam)))
+            Dl = np.full_like(V, b.delta_rad[index])
+            Lm = np.full_like(V, b.lam[index])
+        else:
+            ls = np.array([k.lam]) if fam == Family.ESM else one(b.lam)
+            V, B, R, Dl, Lm = self._ramps(k, one(b.v_mps), one(b.beta_rad), one(b.r_radps),
+                                          one(b.delta_rad), ls, one(b.lam))
+            if fam in (Family.ESM, Family.STRAIGHT):
+                # A full reference: the inputs that make the model follow the
+                # ramp (the drivability check's answer, refined), not a blend
+                # of the two equilibria's inputs.
+                d, lm = self.ramp_inputs(V[0], B[0], R[0])
+                Dl, Lm = d[None, :], lm[None, :]
+        X, Y, psi = self._poses(V, B, R)
+        return FineSamples(X[0], Y[0], psi[0], V[0], B[0], R[0], Dl[0], Lm[0])

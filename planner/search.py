@@ -379,10 +379,13 @@ class Planner:
         road: the road.
         vehicle, surface: car and surface (limits, footprint, linear tyre).
         config: planner settings.
+        compiled: compile the transient rollouts to C (cached on disk; done
+            here, never inside a planning cycle); False uses CasADi's virtual
+            machine. The plans are the same either way, bit for bit.
     """
 
     def __init__(self, manifold: Manifold, road: Road, vehicle: Vehicle, surface: Surface,
-                 config: PlannerConfig):
+                 config: PlannerConfig, compiled: bool = True):
         self.manifold = manifold
         self.road = road
         self.vehicle = vehicle
@@ -391,7 +394,7 @@ class Planner:
         #: Cost and terminal sections as applied (augmentations off: see :func:`planner.costs.active_sections`).
         self.active_costs, self.active_terminal = active_sections(config)
         self.limits = longitudinal_limits(vehicle, surface)
-        self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits)
+        self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits, compiled=compiled)
         self.raster = RoadRaster(road, config.road.raster_cell_m)
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,

@@ -22,7 +22,10 @@ released, slip dropped) lie far from the drift's own inputs.
 
 The rollout is one CasADi ``SX`` function built from :mod:`esm.model`'s
 symbolic face (the same definition the ESM and the OCP use), mapped over the
-batch of targets, so one call integrates every child.
+batch of targets, so one call integrates every child. The mapped function of
+the planner's batch size is compiled to C once (:mod:`esm.common.compiled`,
+cached on disk, built with the planner, never inside a planning cycle); the
+compiled library does the virtual machine's arithmetic, bit for bit.
 """
 from __future__ import annotations
 
@@ -32,6 +35,7 @@ import logging
 import casadi as ca
 import numpy as np
 
+from esm.common.compiled import CompiledFunction, compiled_function
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
 
@@ -57,6 +61,14 @@ class TransientRollouts:
     lam: np.ndarray
 
 
+def hermite(x0, f0, x1, f1, h: float, theta: float):
+    """Cubic Hermite interpolant at ``t0 + theta h`` of a solution with
+    values ``x0, x1`` and derivatives ``f0, f1`` at ``t0`` and ``t0 + h``."""
+    t2, t3 = theta * theta, theta * theta * theta
+    h00, h10, h01, h11 = 2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + theta, -2 * t3 + 3 * t2, t3 - t2
+    return h00 * x0 + (h10 * h) * f0 + h01 * x1 + (h11 * h) * f1
+
+
 def input_profile(u0: np.ndarray, u_target: np.ndarray, steps: int, ramp_steps: int) -> np.ndarray:
     """Ramp-and-hold input samples: (C, steps+1) from ``u0`` (C,) to
     ``u_target`` (C,) linearly over the first ``ramp_steps`` steps, then held."""
@@ -70,27 +82,53 @@ class TransientModel:
 
     Args:
         vehicle, surface: the car and the surface.
-        dt_s: integration (and output) step [s].
-        steps: integration steps in one primitive.
+        dt_s: output step [s].
+        steps: output steps in one primitive.
         ramp_steps: steps over which the inputs ramp to their target
             (``ramp_s = ramp_steps dt_s``); the input is linear between
             samples, so the ramp is exact.
+        compiled_batch: batch size whose mapped rollout is compiled to C
+            now (None: no compiling; every batch runs in the virtual machine).
+        cache_dir: folder of the compiled libraries (default
+            :func:`esm.common.compiled.default_compiled_dir`).
+        substeps: output steps per RK4 step (the RK4 step is
+            ``substeps dt_s``; it must divide ``steps`` and ``ramp_steps``).
+
+    Attributes:
+        compiled: the :class:`esm.common.compiled.CompiledFunction` of the
+            compiled batch size (None without one), with its compile time.
     """
 
-    def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int):
+    def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
+                 compiled_batch: int | None = None, cache_dir=None, substeps: int = 1):
         if not 1 <= ramp_steps <= steps:
             raise ValueError(f"ramp_steps must be in [1, {steps}], got {ramp_steps}")
+        if substeps < 1 or steps % substeps or ramp_steps % substeps:
+            raise ValueError(f"substeps must divide steps ({steps}) and ramp_steps ({ramp_steps}), got {substeps}")
         self.vehicle, self.surface = vehicle, surface
         self.dt_s, self.steps, self.ramp_steps = float(dt_s), int(steps), int(ramp_steps)
+        self.substeps = int(substeps)
         self._one = self._build()
-        self._mapped: dict[int, ca.Function] = {}
+        self._mapped: dict[int, ca.Function] = {1: self._one}
+        self.compiled: CompiledFunction | None = None
+        if compiled_batch is not None and compiled_batch > 1:
+            self.compiled = compiled_function(self._one.map(int(compiled_batch)), cache_dir=cache_dir)
+            self._mapped[int(compiled_batch)] = self.compiled.function
 
     def _build(self) -> ca.Function:
-        """The symbolic rollout of one child: ``z (7) -> states (6, M+1)``."""
+        """The symbolic rollout of one child: ``z (7) -> states (6, M+1)``.
+
+        RK4 steps of ``substeps`` output steps; between two RK4 nodes the
+        output samples come from the cubic Hermite interpolant of the states
+        and their derivatives at the nodes (fourth-order accurate, as the
+        steps are; the derivative at a node is the next step's first stage,
+        so the samples cost one extra model call per primitive).
+        """
         veh, sur = self.vehicle, self.surface
         z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
         v0, b0, r0, d0, l0, dT, lT = (z[i] for i in range(len(_ROLLOUT_INPUTS)))
-        h, M, ramp_t = self.dt_s, self.steps, self.ramp_steps * self.dt_s
+        q = self.substeps
+        h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
         S = StateIndex
         v_floor = veh.v_min_mps
 
@@ -109,14 +147,18 @@ class TransientModel:
         x0[S.X], x0[S.Y], x0[S.PSI], x0[S.V], x0[S.BETA], x0[S.R] = 0.0, 0.0, 0.0, v0, b0, r0
         x = ca.vertcat(*x0)
         samples = [x]
-        for j in range(M):
+        k1 = rhs(0.0, x)
+        for j in range(n_rk):
             t = j * h
-            k1 = rhs(t, x)
             k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1)
             k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2)
             k4 = rhs(t + h, x + h * k3)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            samples.append(x)
+            x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            f1 = rhs((j + 1) * h, x1)                       # the next step's first stage
+            for i in range(1, q):
+                samples.append(hermite(x, k1, x1, f1, h, i / q))
+            samples.append(x1)
+            x, k1 = x1, f1
         return ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
 
     def rollouts(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,

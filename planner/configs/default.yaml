@@ -62,6 +62,7 @@ primitives:                    # motion primitive families and their drivability
   transient_n_lam: 5           # [-] rear-slip targets over [lam_min, lam_max]
   transient_ramp_s: 0.2        # [s] ramp time of the inputs, then held
   transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
+  transient_rk4_step_s: 0.04   # [s] RK4 step of the rollouts (output samples between nodes: cubic Hermite)
 
 costs:                         # cost (metres of progress lost), heuristic, envelope, prunes
   heuristic_weight: 1.5        # [-] >= 1; 1 = admissible A*, larger = greedier
