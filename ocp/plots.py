@@ -34,8 +34,11 @@ def _edges(road: RoadLike, ds_m: float = 0.5):
     return smp, left, right
 
 
-def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any) -> bytes:
-    """Both paths (CoG) on the road, with the road edges."""
+def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any, s0_m: float = 0.0,
+                 corners: Any = ()) -> bytes:
+    """Both paths (CoG) on the road, with the road edges, the start (dot at
+    arc length ``s0_m``) and the corner numbers (``ocp.corners.Corner``s, at
+    the middle of each, outside the road)."""
     smp, left, right = _edges(road)
     fig, ax = plt.subplots(figsize=(8, 7))
     ax.plot(smp.x_m, smp.y_m, color="0.7", lw=0.8, ls=":")
@@ -44,7 +47,15 @@ def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any) -> bytes:
     if planner_traj is not None and len(planner_traj):
         ax.plot(planner_traj.x_m, planner_traj.y_m, lw=1.5, **PLANNER_STYLE)
     ax.plot(ocp_traj.x_m, ocp_traj.y_m, lw=1.5, **OCP_STYLE)
-    ax.plot([smp.x_m[0]], [smp.y_m[0]], "ko", ms=4)
+    x0, y0 = road.to_cartesian(_wrap(road, s0_m), 0.0)
+    ax.plot([float(x0)], [float(y0)], "ko", ms=4)
+    for c in corners:
+        sm = _wrap(road, 0.5 * (c.s_start_m + c.s_end_m))
+        side = -1.0 if c.direction == "left" else 1.0      # outside of the turn
+        w = float(road.w_right(sm) if side < 0 else road.w_left(sm))
+        xc, yc = road.to_cartesian(sm, side * (w + 6.0))
+        ax.annotate(str(c.number), (float(xc), float(yc)), ha="center", va="center", fontsize=8,
+                    color="tab:green", fontweight="bold")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -53,20 +64,33 @@ def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any) -> bytes:
     return _png(fig)
 
 
-def signals_figure(planner_traj: Any, ocp_traj: Any) -> bytes:
-    """v, beta, r, delta and lambda against s for both."""
+def _wrap(road: RoadLike, s: float) -> float:
+    return float(np.mod(s, road.length_m)) if road.closed else float(s)
+
+
+def signals_figure(planner_traj: Any, ocp_traj: Any, planner_s_m: Any = None, corners: Any = ()) -> bytes:
+    """v, beta, r, delta and lambda against s for both; ``planner_s_m``: the
+    planner's arc length in the lap window (default its ``s_m``); corners
+    shaded and numbered."""
     rows = [("v_mps", "v (m/s)"), ("beta_rad", "beta (rad)"), ("yaw_rate_radps", "r (rad/s)"),
             ("delta_rad", "delta (rad)"), ("lam", "lambda (-)")]
     fig, axes = plt.subplots(len(rows), 1, figsize=(9, 11), sharex=True)
+    if planner_traj is not None and planner_s_m is None:
+        planner_s_m = planner_traj.s_m
     for ax, (attr, label) in zip(axes, rows):
+        for c in corners:
+            ax.axvspan(c.s_start_m, c.s_end_m, color="0.9", zorder=0)
         if planner_traj is not None and len(planner_traj):
-            ax.plot(planner_traj.s_m, getattr(planner_traj, attr), lw=1.0, **PLANNER_STYLE)
+            ax.plot(planner_s_m, getattr(planner_traj, attr), lw=1.0, **PLANNER_STYLE)
         drawstyle = "steps-post" if attr in ("delta_rad", "lam") else "default"
         ax.plot(ocp_traj.s_m, getattr(ocp_traj, attr), lw=1.2, drawstyle=drawstyle, **OCP_STYLE)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+    for c in corners:
+        axes[0].annotate(str(c.number), (0.5 * (c.s_start_m + c.s_end_m), 1.0), xycoords=("data", "axes fraction"),
+                         ha="center", va="bottom", fontsize=8, color="tab:green")
     axes[0].legend(loc="best")
-    axes[-1].set_xlabel("s (m)")
+    axes[-1].set_xlabel("s (m)" + ("; corners shaded" if len(corners) else ""))
     return _png(fig)
 
 
@@ -89,6 +113,7 @@ def mesh_study_figure(study: Any) -> bytes:
 def report_figures(comp: Any) -> dict[str, bytes]:
     """The figures of :func:`ocp.compare.write_report`, by name."""
     ptraj = comp.drive.trajectory
-    return {"track": track_figure(comp.road, ptraj, comp.ocp.trajectory),
-            "signals": signals_figure(ptraj, comp.ocp.trajectory),
+    corners = comp.corners()
+    return {"track": track_figure(comp.road, ptraj, comp.ocp.trajectory, comp.s0_m, corners),
+            "signals": signals_figure(ptraj, comp.ocp.trajectory, comp.planner_lap_s(), corners),
             "mesh_study": mesh_study_figure(comp.study)}

@@ -1,12 +1,17 @@
 """``python -m ocp.report``: the planner against the minimum-time optimum.
 
-    python -m ocp.report --track NAME|FILE [--v0 MPS] [--N INT] [--out DIR]
+    python -m ocp.report --track NAME|FILE [--v0 MPS] [--s0 M] [--N INT] [--out DIR]
                          [--planner-config YAML] [--config SETTINGS.yaml]
 
-Drives the planner and solves the OCP on the same scenario, then writes
+Drives the planner and solves the OCP on the same scenario, both from arc
+length ``--s0`` on the centreline (default 0; heading along the road, at
+``--v0``, beta = r = 0; a closed lap ends back there), then writes
 ``DIR/report.md`` (figures as PNG beside it), a self-contained
-``DIR/report.html`` and ``DIR/summary.json`` (``planner_time_s``,
-``ocp_time_s``, ``ratio``, ...); default ``DIR`` is ``out/report/<track>``.
+``DIR/report.html``, ``DIR/summary.json`` (``planner_time_s``,
+``ocp_time_s``, ``ratio``, the per-corner table ``corners``, the planner's
+``planner_family_time_share``, ...) and both trajectories
+(``planner_trajectory.csv``, ``ocp_trajectory.csv``); default ``DIR`` is
+``out/report/<track>``.
 Exit codes: 0 written, 1 Ipopt failed on the main solve (report written,
 with the status and no optimum), 2 bad input (nothing written).
 """
@@ -26,6 +31,8 @@ PROG = "ocp.report"
 def parser() -> argparse.ArgumentParser:
     ap = scenario_parser(PROG, "Planner against the OCP optimum.", "out/report/<track>")
     ap.add_argument("--planner-config", type=Path, default=None, metavar="YAML", help="planner settings file")
+    ap.add_argument("--s0", type=float, default=0.0, metavar="M",
+                    help="start arc length on the centreline, m (default 0); a closed lap ends there again")
     return ap
 
 
@@ -36,7 +43,8 @@ def _body(argv: Sequence[str] | None) -> int:
 
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
-    comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings)
+    comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
+                          s0_m=args.s0)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")
