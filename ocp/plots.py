@@ -53,9 +53,10 @@ def track_figure(road: RoadLike, planner_traj: Any, ocp_traj: Any, s0_m: float =
         sm = _wrap(road, 0.5 * (c.s_start_m + c.s_end_m))
         side = -1.0 if c.direction == "left" else 1.0      # outside of the turn
         w = float(road.w_right(sm) if side < 0 else road.w_left(sm))
-        xc, yc = road.to_cartesian(sm, side * (w + 6.0))
-        ax.annotate(str(c.number), (float(xc), float(yc)), ha="center", va="center", fontsize=8,
-                    color="tab:green", fontweight="bold")
+        xc, yc = road.to_cartesian(sm, side * (w + 4.0))
+        ax.text(float(xc), float(yc), str(c.number), ha="center", va="center", fontsize=8,
+                color="tab:green", fontweight="bold")
+        ax.plot([float(xc)], [float(yc)], alpha=0.0)        # keep the label inside the axes
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
