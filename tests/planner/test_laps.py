@@ -105,3 +105,42 @@ def test_drive_scenario_rejects_a_start_off_the_road_arc_length(tmp_path):
     from planner.errors import PlannerError
     with pytest.raises(PlannerError, match="s0"):
         drive_scenario("uturn", 12.0, s0_m=500.0, cache_dir=tmp_path)
+
+
+def test_esm_ramp_inputs_drive_the_model_along_the_ramp(manifold, vehicle, gravel, cfg):
+    """The ESM family's inputs are the ones that drive each ramp on the model
+    (least squares at every sample), not a blend of the two equilibria's
+    inputs. Fed open loop from the start equilibrium for one primitive, they
+    end nearer the ramp's end than the blend does: measured median 0.12 m
+    against 0.38 m, heading 0.010 rad."""
+    from esm.model import StateIndex as S
+    from planner.primitives import PrimitiveLibrary
+    lib = PrimitiveLibrary(manifold, vehicle, gravel, cfg, compiled=False)
+    new, old = [], []
+    for R, bt in [(-15.0, 0.4), (24.7, -0.6), (-40.0, 0.2)]:
+        beta, r = round(bt, 2), round(float(np.sign(R)) * 0.01 * round(100 * abs(_v_on(manifold, R, bt) / R)), 2)
+        v, d, lam, ok = lib.maps.lookup(np.array([beta]), np.array([r]))
+        assert ok[0]
+        k = StartKey(float(v[0]), beta, r, float(d[0]), float(lam[0]))
+        b = lib.batch(k)
+        esm = np.flatnonzero(b.family == Family.ESM)
+        assert len(esm) >= 10
+        t = np.arange(lib.M + 1) * lib.dt
+        x0 = np.zeros(6)
+        x0[S.V], x0[S.BETA], x0[S.R] = k.v_mps, k.beta_rad, k.r_radps
+        for j in esm[:: max(1, len(esm) // 12)]:
+            fs = lib.fine(k, int(j))
+            blend = np.column_stack([np.linspace(k.delta_rad, b.delta_rad[j], lib.M + 1),
+                                     np.linspace(k.lam, b.lam[j], lib.M + 1)])
+            for u, out in ((np.column_stack([fs.delta_rad, fs.lam]), new), (blend, old)):
+                end = simulate(vehicle, gravel, x0, t, u, dt_max_s=0.002).states[-1]
+                out.append((np.hypot(end[S.X] - fs.x_m[-1], end[S.Y] - fs.y_m[-1]), abs(end[S.PSI] - fs.psi_rad[-1])))
+    new, old = np.median(np.array(new), axis=0), np.median(np.array(old), axis=0)
+    assert new[0] < 0.15 and new[1] < 0.02
+    assert new[0] < 0.5 * old[0]
+
+
+def _v_on(manifold, R_m, beta_rad):
+    """Speed of the manifold's equilibrium nearest (R, beta)."""
+    i = int(np.argmin(np.abs(manifold.R_m - R_m) / abs(R_m) + np.abs(manifold.beta_rad - beta_rad)))
+    return float(manifold.v_mps[i])

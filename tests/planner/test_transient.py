@@ -75,3 +75,38 @@ def test_a_deep_drift_unwinds_within_two_primitives(model, manifold, vehicle):
         ok = second.states[:, :, S.V].min(axis=1) >= vehicle.v_min_mps
         best = min(best, float(np.min(np.abs(second.states[ok, -1, S.BETA]))))
     assert best < 0.1
+
+
+def test_compiled_batch_equals_the_virtual_machine(vehicle, gravel, tmp_path):
+    """The planner's batch runs compiled; its children are the virtual
+    machine's, bit for bit."""
+    C = 46
+    tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, compiled_batch=C, cache_dir=tmp_path, substeps=2)
+    dT = np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, C)
+    lT = np.linspace(vehicle.lam_min, vehicle.lam_max, C)[::-1]
+    ro = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
+    Z = np.vstack([np.full((5, C), [[12.0], [-0.45], [0.7], [0.05], [0.5]]), dT, lT])
+    vm = np.asarray(tm._one.map(C)(Z)).reshape(len(S), C, STEPS + 1).transpose(1, 2, 0)
+    if tm.compiled.compiled:
+        np.testing.assert_array_equal(ro.states, vm)
+    one = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT[7:8], lT[7:8])   # one child: the fine samples' path
+    np.testing.assert_array_equal(one.states[0], ro.states[7])
+
+
+def test_rk4_substeps_with_hermite_samples_match_the_simulator(vehicle, gravel):
+    """RK4 at 0.04 s (the default): the RK4 nodes are the simulator's on the
+    same step, and every output sample (nodes and Hermite samples between
+    them) is within 1 cm and 0.005 rad of a 20x finer simulation."""
+    tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, substeps=2)
+    dT = np.array([-0.6, -0.2, 0.0, 0.3, 0.6])
+    lT = np.array([-0.5, 0.0, 0.4, 1.0, 1.5])
+    ro = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
+    t = np.arange(STEPS + 1) * DT
+    for i in range(len(dT)):
+        u = np.column_stack([ro.delta_rad[i], ro.lam[i]])
+        nodes = simulate(vehicle, gravel, ro.states[i, 0], t[::2], u[::2], dt_max_s=2 * DT)
+        np.testing.assert_allclose(ro.states[i, ::2], nodes.states, rtol=0, atol=1e-9)
+        fine = simulate(vehicle, gravel, ro.states[i, 0], t, u, dt_max_s=0.001)
+        err = np.abs(fine.states - ro.states[i])
+        assert np.max(np.hypot(err[:, S.X], err[:, S.Y])) < 0.01
+        assert np.max(err[:, S.PSI]) < 0.005 and np.max(err[:, S.BETA]) < 0.005
