@@ -547,7 +547,10 @@ class PrimitiveLibrary:
                 # A full reference: the inputs that make the model follow the
                 # ramp (the drivability check's answer, refined), not a blend
                 # of the two equilibria's inputs.
+                # The last sample keeps the end's own inputs (the equilibrium's):
+                # the next primitive starts from them, as the search assumed.
                 d, lm = self.ramp_inputs(V[0], B[0], R[0])
+                d[-1], lm[-1] = b.delta_rad[index], b.lam[index]
                 Dl, Lm = d[None, :], lm[None, :]
         X, Y, psi = self._poses(V, B, R)
         return FineSamples(X[0], Y[0], psi[0], V[0], B[0], R[0], Dl[0], Lm[0])

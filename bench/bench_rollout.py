@@ -1,0 +1,87 @@
+"""The transient family's hot loop, one batch (46 children, 0.8 s) by three
+routes on the one model: numpy (esm.model's numpy face stepped by
+esm.simulate.rk4_step over the batch), CasADi's SX virtual machine, and the
+same SX function compiled to C (esm.common.compiled). Prints the median of
+several repeats (CPU time) and the ratios to the compiled route, for the RK4
+steps 0.02 s and 0.04 s (the default; output samples Hermite interpolated).
+
+    .venv/bin/python bench/bench_rollout.py [--repeats N]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from esm.model import StateIndex as S
+from esm.model import dynamics, kinematics
+from esm.params import load_surface, load_vehicle
+from esm.simulate import rk4_step
+from planner.transient import TransientModel, input_profile
+
+DT, STEPS, RAMP = 0.02, 40, 10
+
+
+def numpy_rollout(veh, sur, x0, d0, l0, dT, lT, h):
+    """Ramp-and-hold rollouts of a batch in numpy (RK4 step h)."""
+    C = len(dT)
+    x = np.tile(x0, (C, 1))
+    ramp_t = RAMP * DT
+
+    def f(t, x_):
+        w = min(t / ramp_t, 1.0)
+        dyn = dynamics(veh, sur, np.maximum(x_[:, S.V], veh.v_min_mps), x_[:, S.BETA], x_[:, S.R],
+                       d0 + w * (dT - d0), l0 + w * (lT - l0))
+        xd, yd = kinematics(x_[:, S.V], x_[:, S.BETA], x_[:, S.PSI])
+        out = np.empty_like(x_)
+        out[:, S.X], out[:, S.Y], out[:, S.PSI] = xd, yd, x_[:, S.R]
+        out[:, S.V], out[:, S.BETA], out[:, S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
+        return out
+
+    out = [x]
+    for j in range(int(round(STEPS * DT / h))):
+        x = rk4_step(f, j * h, x, h)
+        out.append(x)
+    return np.stack(out, axis=1)
+
+
+def cpu_ms(fn, repeats: int, inner: int = 20) -> float:
+    """Median CPU time of one call [ms]."""
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for _ in range(inner):
+            fn()
+        ts.append((time.process_time() - t0) / inner * 1e3)
+    return float(np.median(ts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    veh, sur = load_vehicle(), load_surface()
+    D, L = np.meshgrid(np.linspace(-veh.delta_max_rad, veh.delta_max_rad, 9),
+                       np.linspace(veh.lam_min, veh.lam_max, 5), indexing="ij")
+    dT, lT = np.append(D.ravel(), 0.05), np.append(L.ravel(), 0.5)
+    C = len(dT)
+    start = (12.0, -0.45, 0.7, 0.05, 0.5)
+    x0 = np.zeros(6)
+    x0[S.V], x0[S.BETA], x0[S.R] = start[:3]
+    for q in (1, 2):
+        tm = TransientModel(veh, sur, DT, STEPS, RAMP, compiled_batch=C, substeps=q)
+        vm = tm._one.map(C)
+        Z = np.vstack([np.full((5, C), np.array(start)[:, None]), dT, lT])
+        t_np = cpu_ms(lambda: numpy_rollout(veh, sur, x0, start[3], start[4], dT, lT, q * DT), args.repeats, 5)
+        t_vm = cpu_ms(lambda: np.asarray(vm(Z)), args.repeats)
+        t_c = cpu_ms(lambda: tm.rollouts(*start, dT, lT), args.repeats)
+        how = "compiled" if tm.compiled.compiled else f"NOT compiled ({tm.compiled.reason})"
+        print(f"RK4 step {q * DT:.2f} s, {C} children: numpy {t_np:6.2f} ms ({t_np / t_c:4.1f} x), "
+              f"SX virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}, "
+              f"including the conversion to numpy)")
+
+
+if __name__ == "__main__":
+    main()
