@@ -8,7 +8,20 @@ Its :class:`ManifoldMaps` interpolate ``v``, ``delta`` and ``lam`` over the
 File format (``.npz``): 1-D arrays ``R_m, v_mps, beta_rad, yaw_rate_radps,
 delta_rad, lambda, Fzf_N, Fzr_N, residual`` of equal length, and
 ``metadata_json`` (a JSON string: vehicle, surface, settings, failures,
-branch ends, cache key).
+branch ends, folds, cache key).
+
+Folded manifolds. Where a radius's branch folds, one ``(R, beta)`` holds two
+or three equilibria at different speeds. All of them are kept in the file,
+but the maps use one: the fastest at each ``(R, beta)`` (the *primary
+sheet*, :attr:`Manifold.primary`). Reasons: at every side-slip the yaw rate
+``r = v / R`` of the fastest equilibrium falls strictly as ``R`` grows, so
+the primary sheet is a single-valued graph over ``(beta, r)``, while a
+slower sheet lies over the same ``(beta, r)`` at another radius and would be
+blended with it by the interpolation; the primary sheet is the one joined to
+straight running and to the tyre's pre-peak side (on the slower sheets more
+steering gives less side force, and they need more steering at the same
+``(beta, R)``); and a minimum-time planner wants the faster of two states
+that turn the same way at the same yaw rate.
 """
 from __future__ import annotations
 
@@ -34,7 +47,7 @@ log = logging.getLogger(__name__)
 ARRAY_FIELDS = ("R_m", "v_mps", "beta_rad", "yaw_rate_radps", "delta_rad", "lam", "Fzf_N", "Fzr_N", "residual")
 #: File names of the arrays (``lam`` is stored as ``lambda``).
 FILE_NAMES = {name: ("lambda" if name == "lam" else name) for name in ARRAY_FIELDS}
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: pseudo-arclength continuation, folds, several equilibria per (R, beta)
 
 
 def default_cache_dir() -> Path:
@@ -161,6 +174,7 @@ class Manifold:
     settings: BuildSettings
     failures: tuple[tuple[float, float], ...] = ()
     stops: tuple[tuple[float, float, str], ...] = ()
+    folds: tuple[dict, ...] = ()     # {R_m, beta_rad, v_mps, delta_rad, lam, located} of each fold
 
     def __len__(self) -> int:
         return len(self.R_m)
@@ -171,15 +185,23 @@ class Manifold:
         return manifold_key(self.vehicle, self.surface, self.settings)
 
     @functools.cached_property
+    def primary(self) -> np.ndarray:
+        """Mask of the primary sheet: True for the fastest equilibrium of each
+        ``(R, beta)`` (all of them where the branch does not fold)."""
+        return primary_sheet(self.R_m, self.beta_rad, self.v_mps)
+
+    @functools.cached_property
     def maps(self) -> ManifoldMaps:
-        """Interpolated maps over (beta, r) (built on first use, ~0.1 s)."""
-        return ManifoldMaps({f: getattr(self, f) for f in ARRAY_FIELDS}, self.settings)
+        """Interpolated maps over (beta, r) of the primary sheet (built on
+        first use, ~0.1 s)."""
+        keep = self.primary
+        return ManifoldMaps({f: getattr(self, f)[keep] for f in ARRAY_FIELDS}, self.settings)
 
     def linear_region_inputs(self, beta_lin_rad: float, r_lin_radps: float) -> tuple[float, float, float, float]:
         """Input ranges ``(delta_min, delta_max, lam_min, lam_max)`` of the
         equilibria with ``|beta| < beta_lin`` and ``|r| < r_lin`` (the region
         where the planner also uses the linear bicycle model)."""
-        sel = (np.abs(self.beta_rad) < beta_lin_rad) & (np.abs(self.yaw_rate_radps) < r_lin_radps)
+        sel = (np.abs(self.beta_rad) < beta_lin_rad) & (np.abs(self.yaw_rate_radps) < r_lin_radps) & self.primary
         if not np.any(sel):
             raise EsmError(f"no equilibrium with |beta| < {beta_lin_rad} rad and |r| < {r_lin_radps} rad/s")
         return (float(self.delta_rad[sel].min()), float(self.delta_rad[sel].max()),
@@ -208,6 +230,9 @@ class Manifold:
             "settings": self.settings.to_dict(),
             "failures": [{"R_m": R, "beta_rad": b} for R, b in self.failures],
             "branch_ends": [{"R_m": R, "beta_rad": b, "reason": why} for R, b, why in self.stops],
+            "n_folds": len(self.folds),
+            "folds": list(self.folds),
+            "n_off_primary_sheet": int(np.count_nonzero(~self.primary)),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -240,7 +265,26 @@ class Manifold:
         return cls(**arrays, vehicle=Vehicle(**meta["vehicle"]), surface=Surface(**meta["surface"]),
                    settings=BuildSettings(**meta["settings"]),
                    failures=tuple((f["R_m"], f["beta_rad"]) for f in meta["failures"]),
-                   stops=tuple((f["R_m"], f["beta_rad"], f["reason"]) for f in meta["branch_ends"]))
+                   stops=tuple((f["R_m"], f["beta_rad"], f["reason"]) for f in meta["branch_ends"]),
+                   folds=tuple(meta.get("folds", ())))
+
+
+def primary_sheet(R_m: np.ndarray, beta_rad: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
+    """True for the fastest of the equilibria sharing one ``(R, beta)``
+    (radii and side-slips compared to 1e-9 relative / absolute)."""
+    R = np.asarray(R_m, dtype=float)
+    b = np.asarray(beta_rad, dtype=float)
+    v = np.asarray(v_mps, dtype=float)
+    if len(R) == 0:
+        return np.zeros(0, dtype=bool)
+    kr = np.round(R / 1e-6).astype(np.int64)
+    kb = np.round(b / 1e-9).astype(np.int64)
+    order = np.lexsort((-v, kb, kr))            # within each (R, beta): fastest first
+    first = np.ones(len(R), dtype=bool)
+    first[1:] = (kr[order][1:] != kr[order][:-1]) | (kb[order][1:] != kb[order][:-1])
+    out = np.zeros(len(R), dtype=bool)
+    out[order[first]] = True
+    return out
 
 
 def manifold_key(vehicle: Vehicle, surface: Surface, settings: BuildSettings) -> str:
@@ -261,7 +305,8 @@ def build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = N
             f"no equilibria within the bounds of vehicle '{vehicle.name}' on surface '{surface.name}' "
             f"for |R| in [{settings.radius_min_m}, {settings.radius_max_m}] m")
     return Manifold(**{f: getattr(eq, f) for f in ARRAY_FIELDS}, vehicle=vehicle, surface=surface,
-                    settings=settings, failures=tuple(eq.failures), stops=tuple(eq.stops))
+                    settings=settings, failures=tuple(eq.failures), stops=tuple(eq.stops),
+                    folds=tuple(dataclasses.asdict(f) for f in eq.folds))
 
 
 def load_or_build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = None,

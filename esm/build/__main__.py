@@ -61,6 +61,9 @@ def _body(argv: list[str] | None) -> int:
     summary = m.metadata() | {"build_time_s": elapsed, "file": str(out)}
     write_json(out.with_suffix(".json"), summary)
     log.info("%d equilibria in %.2f s -> %s", len(m), elapsed, out)
+    if m.folds:
+        log.info("%d folds (beta turns back; listed in %s); %d equilibria off the primary sheet",
+                 len(m.folds), out.with_suffix(".json"), int((~m.primary).sum()))
     if m.failures:
         log.warning("%d points failed to converge:", len(m.failures))
         for R, b in m.failures:
