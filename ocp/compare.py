@@ -75,6 +75,8 @@ class Comparison:
         pt = np.asarray(d.plan_time_ms, dtype=float)
         return {
             "track": str(self.road.name),
+            "vehicle": o.problem["vehicle"]["name"],
+            "surface": o.problem["surface"]["name"],
             "v0_mps": self.v0_mps,
             "planner_time_s": self.planner_time_s,
             "ocp_time_s": self.ocp_time_s,
@@ -100,7 +102,8 @@ class Comparison:
 
 def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | None = None, *,
                    drive_fn: Callable[..., Any] | None = None, planner_config: str | Path | None = None,
-                   settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4)) -> Comparison:
+                   settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4),
+                   vehicle: str = "reference_car", surface: str = "gravel") -> Comparison:
     """Drive the planner and solve the OCP on the scenario ``track``.
 
     Args:
@@ -114,11 +117,15 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
             (default :func:`planner.drive.drive_scenario`).
         planner_config: planner settings file (default: the shipped one).
         settings: :class:`ocp.problem.OcpSettings` for the OCP.
+        vehicle, surface: shipped names or YAML files, for the planner and the OCP.
 
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
     """
-    problem = scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings)
+    from ocp.cli import with_car_and_surface
+
+    problem = with_car_and_surface(scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings),
+                                   vehicle, surface)
     top = max(study_factors[-1], 1)
     if n_intervals is None and problem.n_intervals % top:
         problem = problem.with_mesh(top * -(-problem.n_intervals // top))   # reuse the solve in the study
@@ -126,7 +133,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     if drive_fn is None:
         from planner.drive import drive_scenario as drive_fn
     log.info("driving the planner on '%s' from v0 = %.1f m/s", problem.road.name, v0)
-    drive = drive_fn(track, v0, laps=1, config_path=planner_config)
+    drive = drive_fn(track, v0, laps=1, config_path=planner_config,
+                     **({} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}))
     log.info("planner: %s, finish time %s s", drive.status, drive.finish_time_s)
     res = solve(problem)
     base = max(4, problem.n_intervals // max(study_factors[-1], 1))
@@ -187,9 +195,10 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
     titles = {"track": "Both trajectories on the track", "signals": "States and inputs against s",
               "mesh_study": "Mesh study of the OCP"}
 
+    car = f"{comp.ocp.problem['vehicle']['name']} on {comp.ocp.problem['surface']['name']}"
     md = [f"# Planner against the minimum-time optimum: `{name}`", ""]
     md += [f"Start: s = 0, d = 0, heading along the road, v0 = {comp.v0_mps:g} m/s, beta = r = 0; "
-           "reference car on gravel; footprint rule on all four corners.", ""]
+           f"{car}; footprint rule on all four corners.", ""]
     if note:
         md += [note, ""]
     md += ["| figure | planner | OCP |", "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows] + [""]
@@ -206,7 +215,7 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
          "img{max-width:100%}</style></head><body>",
          f"<h1>Planner against the minimum-time optimum: <code>{esc(name)}</code></h1>",
          f"<p>Start: s = 0, d = 0, heading along the road, v0 = {comp.v0_mps:g} m/s, beta = r = 0; "
-         "reference car on gravel; footprint rule on all four corners.</p>"]
+         f"{esc(car)}; footprint rule on all four corners.</p>"]
     if note:
         h.append(f"<p>{esc(note)}</p>")
     h.append("<table><tr><th>figure</th><th>planner</th><th>OCP</th></tr>")

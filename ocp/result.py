@@ -116,6 +116,8 @@ class OcpResult:
         traj = self.trajectory
         return {
             "track": self.problem["road"]["name"],
+            "vehicle": self.problem["vehicle"]["name"],
+            "surface": self.problem["surface"]["name"],
             "solver_status": self.status,
             "success": self.success,
             "min_time_s": self.min_time_s if self.success else None,

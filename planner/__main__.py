@@ -3,7 +3,8 @@
 Commands:
     track   load a track, print a one-line summary, write its picture.
     drive   drive a track with the receding-horizon planner; write a summary,
-            the trajectory and pictures.
+            the trajectory and pictures. Exit code 1 (with the status and
+            why on stderr) when the car did not finish on the road.
 
 Adding a command: write ``_add_<name>(subparsers)`` that creates its parser
 and sets ``func`` (called with the parsed arguments, returns the exit code),
@@ -33,15 +34,30 @@ def track_summary(road) -> str:
             f"min radius {radius}, width {width}")
 
 
+def _car_and_surface(args: argparse.Namespace):
+    """The vehicle and surface of ``--vehicle``/``--surface`` (validated before anything is written)."""
+    from esm.params import load_surface, load_vehicle
+
+    return load_vehicle(args.vehicle), load_surface(args.surface)
+
+
+def _add_car_and_surface(p) -> None:
+    p.add_argument("--vehicle", default="reference_car", metavar="NAME|FILE",
+                   help="shipped vehicle name or YAML file (default reference_car)")
+    p.add_argument("--surface", default="gravel", metavar="NAME|FILE",
+                   help="shipped surface name or YAML file (default gravel; also asphalt, wet_asphalt, snow, ice)")
+
+
 def _run_track(args: argparse.Namespace) -> int:
     from planner.road import load_road
 
     road = load_road(args.track)
+    vehicle, surface = _car_and_surface(args)
     out = Path(args.out) if args.out else Path("out") / f"track_{re.sub(r'[^A-Za-z0-9_.-]+', '_', road.name)}.png"
     from planner.plots_road import save_road_plot
 
     try:
-        save_road_plot(road, out)
+        save_road_plot(road, out, title_suffix=f"{vehicle.name} on {surface.name}")
     except OSError as exc:
         raise EsmError(f"{out}: cannot write the picture ({exc.strerror or exc})") from None
     print(f"{track_summary(road)}; picture: {out}")
@@ -55,6 +71,7 @@ def _add_track(subparsers) -> None:
     p.add_argument("--track", required=True, metavar="NAME|FILE",
                    help="shipped track name (e.g. uturn) or path to a .yaml or .csv track file")
     p.add_argument("--out", metavar="FILE.png", help="picture to write (default out/track_<name>.png)")
+    _add_car_and_surface(p)
     p.set_defaults(func=_run_track)
 
 
@@ -70,6 +87,7 @@ def _run_drive(args: argparse.Namespace) -> int:
     # Validate everything before any file is written.
     road = load_road(args.track)
     config = load_planner_config(args.config)
+    vehicle, surface = _car_and_surface(args)
     if args.laps < 1:
         raise PlannerError(f"--laps must be >= 1, got {args.laps}")
     v0 = args.v0 if args.v0 is not None else (13.0 if road.closed else 12.0)
@@ -81,10 +99,12 @@ def _run_drive(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.s0) and 0.0 <= args.s0 < s_last):
         raise PlannerError(f"--s0 must be an arc length on the road, in [0, {s_last:.3f}) m, got {args.s0}")
     result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True, s0_m=args.s0,
-                            tree_cycles=None)
+                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface)
     pt = result.plan_time_ms
     summary = {
-        "track": road.name, "closed": road.closed, "laps": args.laps, "v0_mps": v0,
+        "track": road.name, "vehicle": vehicle.name, "surface": surface.name,
+        "vehicle_file": args.vehicle, "surface_file": args.surface,
+        "closed": road.closed, "laps": args.laps, "v0_mps": v0,
         "status": result.status, "completed": result.completed, "on_road": result.on_road,
         "finish_time_s": result.finish_time_s, "lap_times_s": list(result.lap_times_s),
         "max_abs_beta_rad": result.max_abs_beta_rad, "drift_time_share": result.drift_time_share,
@@ -101,21 +121,31 @@ def _run_drive(args: argparse.Namespace) -> int:
         result.trajectory.to_csv(out / "trajectory.csv")
         from planner.plots import save_all
 
-        from esm.params import load_vehicle
-        veh = load_vehicle("reference_car")
-        save_all(result, road, out, car=(veh.length_m, veh.width_m))
+        save_all(result, road, out, car=(vehicle.length_m, vehicle.width_m))
     except OSError as exc:
         raise EsmError(f"{out}: cannot write results ({exc.strerror or exc})") from None
+    if not result.completed:
+        print(f"{PROG}: {road.name} not driven to the end ({vehicle.name} on {surface.name}, v0 {v0:g} m/s): "
+              f"status {result.status}: {_WHY_NOT_FINISHED.get(result.status, result.status)}", file=sys.stderr)
     t = f"{result.finish_time_s:.2f} s" if result.finish_time_s is not None else "not finished"
-    print(f"{road.name}: {result.status}, {t}, on road {result.on_road}, max |beta| "
+    print(f"{road.name} ({vehicle.name} on {surface.name}): {result.status}, {t}, on road {result.on_road}, max |beta| "
           f"{result.max_abs_beta_rad:.2f} rad, drift share {100 * result.drift_time_share:.0f} %, "
           f"plan time median {summary['plan_time_ms']['median']:.0f} ms; results in {out}")
-    return 0
+    return 0 if result.completed else 1
+
+
+#: Why a drive did not finish, by status (printed with the status on stderr).
+_WHY_NOT_FINISHED = {
+    "no_plan": "no plan keeps the car on the road within its input bounds from there; the scenario may be "
+               "infeasible on this surface (for example the car cannot brake in time for the first corner)",
+    "off_road": "the driven car left the road",
+    "time_limit": "the time limit ran out before the finish",
+}
 
 
 def _add_drive(subparsers) -> None:
     p = subparsers.add_parser("drive", help="drive a track with the receding-horizon planner",
-                              description="Drive a track (reference car on gravel) with the hybrid A* "
+                              description="Drive a track (default: reference car on gravel) with the hybrid A* "
                                           "planner replanning every T_rep; write summary.json, "
                                           "trajectory.csv and pictures.")
     p.add_argument("--track", required=True, metavar="NAME|FILE",
@@ -127,6 +157,7 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml); a file may "
                         "start with 'base: default' and give only the keys it changes")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")
+    _add_car_and_surface(p)
     p.set_defaults(func=_run_drive)
 
 

@@ -435,12 +435,14 @@ def _shares(steps: dict) -> dict:
 
 def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | Path | None = None,
                    *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
-                   cache_dir: str | Path | None = None, s0_m: float = 0.0) -> DriveResult:
+                   cache_dir: str | Path | None = None, s0_m: float = 0.0,
+                   vehicle: str | Path = "reference_car", surface: str | Path = "gravel") -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
     shipped one); start at s = ``s0_m`` (default 0), d = 0, heading along the
     road, speed ``v0_mps``, beta = r = 0; a closed lap ends back at ``s0_m``. ``cache_dir``: folder of the ESM cache
-    (default: :func:`esm.manifold.default_cache_dir`).
+    (default: :func:`esm.manifold.default_cache_dir`). ``vehicle``, ``surface``:
+    shipped names or YAML files (default the reference car on gravel).
 
     Raises:
         esm.common.errors.EsmError: unknown track, bad config, bad arguments.
@@ -453,7 +455,7 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
 
     if not (isinstance(v0_mps, (int, float)) and math.isfinite(v0_mps)):
         raise PlannerError(f"v0 must be a finite speed in m/s, got {v0_mps!r}")
-    vehicle, surface = load_vehicle("reference_car"), load_surface("gravel")
+    vehicle, surface = load_vehicle(vehicle), load_surface(surface)
     if not vehicle.v_min_mps <= v0_mps <= vehicle.v_max_mps:
         raise PlannerError(f"v0 = {v0_mps} m/s is outside the car's speed range "
                            f"[{vehicle.v_min_mps}, {vehicle.v_max_mps}] m/s")

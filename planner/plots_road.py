@@ -76,10 +76,15 @@ def plot_road(road: Road, ax=None, ds_m: float = 0.5, title: str | None = None):
     return fig
 
 
-def save_road_plot(road: Road, path: str | Path, dpi: int = 120) -> Path:
+def save_road_plot(road: Road, path: str | Path, dpi: int = 120, title_suffix: str | None = None) -> Path:
     """Write the picture of ``road`` to ``path`` (PNG, PDF, SVG by suffix);
-    parent folders are created. Returns the path."""
+    parent folders are created; ``title_suffix`` (e.g. "reference_car on
+    snow") is added to the title. Returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    plot_road(road).savefig(path, dpi=dpi)
+    fig = plot_road(road)
+    if title_suffix:
+        ax = fig.axes[0]
+        ax.set_title(f"{ax.get_title()}; {title_suffix}")
+    fig.savefig(path, dpi=dpi)
     return path

@@ -2,6 +2,7 @@
 
     python -m ocp.report --track NAME|FILE [--v0 MPS] [--N INT] [--out DIR]
                          [--planner-config YAML] [--config SETTINGS.yaml]
+                         [--vehicle NAME|FILE] [--surface NAME|FILE]
 
 Drives the planner and solves the OCP on the same scenario, then writes
 ``DIR/report.md`` (figures as PNG beside it), a self-contained
@@ -36,7 +37,8 @@ def _body(argv: Sequence[str] | None) -> int:
 
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
-    comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings)
+    comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
+                          vehicle=args.vehicle, surface=args.surface)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")

@@ -2,6 +2,7 @@
 
     python -m ocp.solve --track NAME|FILE [--v0 MPS] [--N INT] [--out DIR]
                         [--d0 M] [--config SETTINGS.yaml]
+                        [--vehicle NAME|FILE] [--surface NAME|FILE]
 
 Writes ``DIR/summary.json`` (``min_time_s``, ``solver_status``, ``N``,
 ``solve_time_s``, ``max_abs_beta_rad``, ...), ``DIR/trajectory.csv``
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
-from ocp.cli import scenario_parser
+from ocp.cli import scenario_parser, with_car_and_surface
 
 PROG = "ocp.solve"
 
@@ -40,14 +41,18 @@ def _body(argv: Sequence[str] | None) -> int:
     settings = load_settings(args.config) if args.config is not None else None
     problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings,
                        s0_m=args.s0)
+    problem = with_car_and_surface(problem, args.vehicle, args.surface)
     result = solve(problem)
     out = args.out if args.out is not None else Path("out") / "ocp" / str(problem.road.name)
     save_result(result, out)
     if not result.success:
-        print(f"{PROG}: Ipopt failed: {result.status} after {result.iterations} iterations "
+        hint = (f": no trajectory of {problem.vehicle.name} on {problem.surface.name} from v0 = "
+                f"{problem.start.v_mps:g} m/s stays on the road (the scenario is infeasible on this surface, "
+                "e.g. the car cannot brake in time)") if result.status == "Infeasible_Problem_Detected" else ""
+        print(f"{PROG}: Ipopt failed: {result.status} after {result.iterations} iterations{hint} "
               f"(no optimum; see {out / 'summary.json'})", file=sys.stderr)
         return EXIT_SOLVER_FAILED
-    print(f"{PROG}: {problem.road.name}: minimum time {result.min_time_s:.4f} s "
+    print(f"{PROG}: {problem.road.name} ({problem.vehicle.name} on {problem.surface.name}): minimum time {result.min_time_s:.4f} s "
           f"({result.status}, N = {problem.n_intervals}, {result.solve_time_s:.2f} s); wrote {out}",
           file=sys.stderr)
     return EXIT_OK
