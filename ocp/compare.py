@@ -105,6 +105,8 @@ class Comparison:
         rows = self.corner_rows()
         return {
             "track": str(self.road.name),
+            "vehicle": o.problem["vehicle"]["name"],
+            "surface": o.problem["surface"]["name"],
             "v0_mps": self.v0_mps,
             "s0_m": self.s0_m,
             "planner_time_s": self.planner_time_s,
@@ -143,7 +145,7 @@ def _int_or_none(x: Any) -> int | None:
 def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | None = None, *,
                    drive_fn: Callable[..., Any] | None = None, planner_config: str | Path | None = None,
                    settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4),
-                   s0_m: float = 0.0) -> Comparison:
+                   s0_m: float = 0.0, vehicle: str = "reference_car", surface: str = "gravel") -> Comparison:
     """Drive the planner and solve the OCP on the scenario ``track``, both
     from arc length ``s0_m`` (on the centreline, heading along the road,
     beta = r = 0).
@@ -160,11 +162,15 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
         planner_config: planner settings file (default: the shipped one).
         settings: :class:`ocp.problem.OcpSettings` for the OCP.
         s0_m: start arc length, m (default 0); a closed lap ends there again.
+        vehicle, surface: shipped names or YAML files, for the planner and the OCP.
 
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
     """
-    problem = scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings, s0_m=s0_m)
+    from ocp.cli import with_car_and_surface
+
+    problem = with_car_and_surface(scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
+                                            s0_m=s0_m), vehicle, surface)
     top = max(study_factors[-1], 1)
     if n_intervals is None and problem.n_intervals % top:
         problem = problem.with_mesh(top * -(-problem.n_intervals // top))   # reuse the solve in the study
@@ -172,7 +178,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     if drive_fn is None:
         from planner.drive import drive_scenario as drive_fn
     log.info("driving the planner on '%s' from s0 = %.1f m, v0 = %.1f m/s", problem.road.name, s0_m, v0)
-    drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m)
+    drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m,
+                     **({} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}))
     log.info("planner: %s, finish time %s s", drive.status, drive.finish_time_s)
     res = solve(problem)
     base = max(4, problem.n_intervals // max(study_factors[-1], 1))
@@ -290,11 +297,11 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
     srows = study_rows(comp.study)
     crows = corner_text_rows(s["corners"])
     cheads = [h for h, _, _ in CORNER_COLUMNS]
+    car = f"{comp.ocp.problem['vehicle']['name']} on {comp.ocp.problem['surface']['name']}"
     start = (f"Start: s = {comp.s0_m:g} m, d = 0, heading along the road, v0 = {comp.v0_mps:g} m/s, beta = r = 0; "
-             "reference car on gravel; footprint rule on all four corners.")
+             f"{car}; footprint rule on all four corners.")
     titles = {"track": "Both trajectories on the track", "signals": "States and inputs against s",
               "mesh_study": "Mesh study of the OCP"}
-
     md = [f"# Planner against the minimum-time optimum: `{name}`", ""]
     md += [start, ""]
     if note:

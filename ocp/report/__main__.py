@@ -2,6 +2,7 @@
 
     python -m ocp.report --track NAME|FILE [--v0 MPS] [--s0 M] [--N INT] [--out DIR]
                          [--planner-config YAML] [--config SETTINGS.yaml]
+                         [--vehicle NAME|FILE] [--surface NAME|FILE]
 
 Drives the planner and solves the OCP on the same scenario, both from arc
 length ``--s0`` on the centreline (default 0; heading along the road, at
@@ -44,7 +45,7 @@ def _body(argv: Sequence[str] | None) -> int:
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
     comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
-                          s0_m=args.s0)
+                          s0_m=args.s0, vehicle=args.vehicle, surface=args.surface)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")
