@@ -212,7 +212,8 @@ class PrimitiveLibrary:
             # Every batch has the grid plus the hold: that size is compiled.
             substeps = int(round(p.transient_rk4_step_s / self.dt))
             self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps,
-                                            compiled_batch=D.size + 1 if compiled else None, substeps=substeps)
+                                            compiled_batch=D.size + 1 if compiled else None, substeps=substeps,
+                                            check_stride=self.check_stride)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -412,30 +413,26 @@ class PrimitiveLibrary:
         if not np.all(feasible):
             fam, V, B, R, Dl, Lm = fam[feasible], V[feasible], B[feasible], R[feasible], Dl[feasible], Lm[feasible]
         X, Y, psi = self._poses(V, B, R)
+        dev, chord = self._between_checks(X, Y, psi)
+        ci = self.check_idx
         # End states of the ramp families lie on the lattices already.
-        ends = (V[:, -1].copy(), B[:, -1].copy(), R[:, -1].copy())
+        parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
+                     lam=Lm[:, -1], xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci], stray_m=dev, chord_m=chord)
         tr = self._transient(k)
         if tr is not None:
-            st, tD, tL = tr
-            n = len(st)
-            fam = np.concatenate([fam, np.full(n, Family.TRANSIENT, dtype=np.int8)])
-            X, Y, psi = (np.vstack([A, st[:, :, i]]) for A, i in ((X, S.X), (Y, S.Y), (psi, S.PSI)))
-            V, B, R = (np.vstack([A, st[:, :, i]]) for A, i in ((V, S.V), (B, S.BETA), (R, S.R)))
-            Dl, Lm = np.vstack([Dl, tD]), np.vstack([Lm, tL])
             # The model's end states are snapped to the lattices, so that the
             # children of a transient child share starts (and the cache).
             p = cfg.primitives
             snap = lambda a, q: np.rint(a / q) * q
-            ends = tuple(np.concatenate([e, snap(st[:, -1, i], q)]) for e, i, q in
-                         zip(ends, (S.V, S.BETA, S.R), (p.lattice_v_mps, p.lattice_beta_rad, p.lattice_r_radps)))
-        dev, chord = self._between_checks(X, Y, psi)
-        ci = self.check_idx
-        batch = PrimitiveBatch(
-            family=fam, v_mps=ends[0], beta_rad=ends[1], r_radps=ends[2],
-            delta_rad=Dl[:, -1].copy(), lam=Lm[:, -1].copy(), x_m=X[:, -1].copy(), y_m=Y[:, -1].copy(),
-            psi_rad=psi[:, -1].copy(), xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci],
-            stray_m=dev, chord_m=chord)
-        return batch
+            more = dict(family=np.full(len(tr.stray_m), Family.TRANSIENT, dtype=np.int8),
+                        v_mps=snap(tr.v_end_mps, p.lattice_v_mps), beta_rad=snap(tr.beta_end_rad, p.lattice_beta_rad),
+                        r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
+                        xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m)
+            parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
+        else:
+            parts = {name: a.copy() for name, a in parts.items()}
+        xc, yc, pc = parts["xc_m"], parts["yc_m"], parts["psic_rad"]
+        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(), **parts)
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the
@@ -461,21 +458,19 @@ class PrimitiveLibrary:
         return X, Y, psi
 
     def _transient(self, k: StartKey):
-        """Transient family: ``(states (C, M+1, 6), delta (C, M+1), lam (C, M+1))``
+        """Transient family: the :class:`planner.transient.TransientSummaries`
         of the children that stay within the speed range and end within the
         side-slip bound, or None when the family is off."""
         if self.transient is None:
             return None
         dT = np.append(self._transient_targets[0], k.delta_rad)        # the grid, and holding the start's inputs
         lT = np.append(self._transient_targets[1], k.lam)
-        ro = self.transient.rollouts(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam, dT, lT)
-        st = ro.states
+        sm = self.transient.summaries(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam, dT, lT)
         veh = self.vehicle
-        v = st[:, :, S.V]
-        ok = (np.all(np.isfinite(st), axis=(1, 2)) & (v.min(axis=1) >= veh.v_min_mps)
-              & (v.max(axis=1) <= veh.v_max_mps)
-              & (np.abs(st[:, -1, S.BETA]) <= self.config.primitives.transient_beta_max_rad))
-        return st[ok], ro.delta_rad[ok], ro.lam[ok]
+        finite = np.isfinite(sm.xc_m).all(axis=1) & np.isfinite(sm.yc_m).all(axis=1) & np.isfinite(sm.v_end_mps)
+        ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= veh.v_max_mps)
+              & (np.abs(sm.beta_end_rad) <= self.config.primitives.transient_beta_max_rad))
+        return dataclasses.replace(sm, **{f.name: getattr(sm, f.name)[ok] for f in dataclasses.fields(sm)})
 
     def _between_checks(self, X: np.ndarray, Y: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """How far a footprint corner strays between two road checks.

@@ -38,6 +38,7 @@ import numpy as np
 from esm.common.compiled import CompiledFunction, compiled_function
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
+from planner.road.footprint import CORNER_SIGNS
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +60,58 @@ class TransientRollouts:
     states: np.ndarray
     delta_rad: np.ndarray
     lam: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class TransientSummaries:
+    """What the search needs of each child of one start, without the samples
+    in between: poses at the road-check sub-steps, the end, the speed range
+    and the corners' stray between checks (in the start's body frame).
+
+    Attributes:
+        xc_m, yc_m, psic_rad: (C, K) pose at the check sub-steps (the last is the end).
+        v_end_mps, beta_end_rad, r_end_radps: (C,) end dynamic state.
+        v_min_mps, v_max_mps: (C,) speed range over every output sample.
+        stray_m, chord_m: (C,) as :meth:`planner.primitives.PrimitiveLibrary._between_checks`.
+        delta_end_rad, lam_end: (C,) the held inputs (the targets).
+    """
+
+    xc_m: np.ndarray
+    yc_m: np.ndarray
+    psic_rad: np.ndarray
+    v_end_mps: np.ndarray
+    beta_end_rad: np.ndarray
+    r_end_radps: np.ndarray
+    v_min_mps: np.ndarray
+    v_max_mps: np.ndarray
+    stray_m: np.ndarray
+    chord_m: np.ndarray
+    delta_end_rad: np.ndarray
+    lam_end: np.ndarray
+
+
+def stray_and_chord(samples: list, stride: int, length_m: float, width_m: float):
+    """Symbolic corner stray and longest chord of one child (the rule of
+    :meth:`planner.primitives.PrimitiveLibrary._between_checks`): ``samples``
+    are the (6,) states at every output step, checks every ``stride`` steps."""
+    S = StateIndex
+    corners = []
+    for x in samples:
+        c, s_ = ca.cos(x[S.PSI]), ca.sin(x[S.PSI])
+        corners.append([(x[S.X] + (0.5 * sa * length_m) * c - (0.5 * sb * width_m) * s_,
+                         x[S.Y] + (0.5 * sa * length_m) * s_ + (0.5 * sb * width_m) * c) for sa, sb in CORNER_SIGNS])
+    stray, chord2 = ca.SX(0.0), ca.SX(0.0)
+    for j0 in range(0, len(samples) - 1, stride):
+        for ic in range(len(CORNER_SIGNS)):
+            ax, ay = corners[j0][ic]
+            ux, uy = corners[j0 + stride][ic][0] - ax, corners[j0 + stride][ic][1] - ay
+            L2 = ux * ux + uy * uy
+            chord2 = ca.fmax(chord2, L2)
+            for j in range(j0 + 1, j0 + stride):
+                px, py = corners[j][ic][0] - ax, corners[j][ic][1] - ay
+                t = ca.fmin(ca.fmax((px * ux + py * uy) / ca.fmax(L2, 1e-18), 0.0), 1.0)
+                stray = ca.fmax(stray, ca.sqrt((px - t * ux) ** 2 + (py - t * uy) ** 2))
+    return stray, ca.sqrt(chord2)
 
 
 def hermite(x0, f0, x1, f1, h: float, theta: float):
@@ -100,7 +153,8 @@ class TransientModel:
     """
 
     def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
-                 compiled_batch: int | None = None, cache_dir=None, substeps: int = 1):
+                 compiled_batch: int | None = None, cache_dir=None, substeps: int = 1,
+                 check_stride: int | None = None):
         if not 1 <= ramp_steps <= steps:
             raise ValueError(f"ramp_steps must be in [1, {steps}], got {ramp_steps}")
         if substeps < 1 or steps % substeps or ramp_steps % substeps:
@@ -108,15 +162,39 @@ class TransientModel:
         self.vehicle, self.surface = vehicle, surface
         self.dt_s, self.steps, self.ramp_steps = float(dt_s), int(steps), int(ramp_steps)
         self.substeps = int(substeps)
-        self._one = self._build()
+        self.check_stride = int(check_stride) if check_stride is not None else self.steps
+        if self.check_stride < 1 or self.steps % self.check_stride:
+            raise ValueError(f"check_stride must divide steps ({steps}), got {check_stride}")
+        z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
+        samples = self._samples(z)
+        self._one = ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
+        self._summary = self._summary_function(z, samples)
         self._mapped: dict[int, ca.Function] = {1: self._one}
+        self._summaries: dict[int, ca.Function] = {}
         self.compiled: CompiledFunction | None = None
         if compiled_batch is not None and compiled_batch > 1:
-            self.compiled = compiled_function(self._one.map(int(compiled_batch)), cache_dir=cache_dir)
-            self._mapped[int(compiled_batch)] = self.compiled.function
+            self.compiled = compiled_function(self._summary.map(int(compiled_batch)), cache_dir=cache_dir)
+            self._summaries[int(compiled_batch)] = self.compiled.function
 
-    def _build(self) -> ca.Function:
-        """The symbolic rollout of one child: ``z (7) -> states (6, M+1)``.
+    def _summary_function(self, z: ca.SX, samples: list) -> ca.Function:
+        """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
+        (v, beta, r), speed range, stray and chord."""
+        S = StateIndex
+        checks = samples[self.check_stride::self.check_stride]
+        out = [c[i] for i in (S.X, S.Y, S.PSI) for c in checks]
+        end = samples[-1]
+        out += [end[S.V], end[S.BETA], end[S.R]]
+        v_all = [x[S.V] for x in samples]
+        v_lo, v_hi = v_all[0], v_all[0]
+        for v in v_all[1:]:
+            v_lo, v_hi = ca.fmin(v_lo, v), ca.fmax(v_hi, v)
+        stray, chord = stray_and_chord(samples, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
+        out += [v_lo, v_hi, stray, chord]
+        return ca.Function("transient_summary", [z], [ca.vertcat(*out)], ["z"], ["summary"])
+
+    def _samples(self, z: ca.SX) -> list:
+        """The symbolic rollout of one child: the (6,) states at every
+        output step, from ``z`` (the start and the ramp's target).
 
         RK4 steps of ``substeps`` output steps; between two RK4 nodes the
         output samples come from the cubic Hermite interpolant of the states
@@ -125,7 +203,6 @@ class TransientModel:
         so the samples cost one extra model call per primitive).
         """
         veh, sur = self.vehicle, self.surface
-        z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
         v0, b0, r0, d0, l0, dT, lT = (z[i] for i in range(len(_ROLLOUT_INPUTS)))
         q = self.substeps
         h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
@@ -159,7 +236,33 @@ class TransientModel:
                 samples.append(hermite(x, k1, x1, f1, h, i / q))
             samples.append(x1)
             x, k1 = x1, f1
-        return ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
+        return samples
+
+    def _inputs_matrix(self, v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT) -> np.ndarray:
+        Z = np.empty((len(_ROLLOUT_INPUTS), len(dT)))
+        Z[0], Z[1], Z[2], Z[3], Z[4] = v_mps, beta_rad, r_radps, delta0_rad, lam0
+        Z[5], Z[6] = dT, lT
+        return Z
+
+    def summaries(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
+                  delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientSummaries:
+        """What the search needs of each child (C,): see
+        :class:`TransientSummaries`. The batch size given as
+        ``compiled_batch`` runs compiled; the numbers are those of
+        :meth:`rollouts` at the same samples, bit for bit."""
+        dT = np.asarray(delta_target_rad, dtype=float)
+        lT = np.asarray(lam_target, dtype=float)
+        C, K = len(dT), self.steps // self.check_stride
+        fm = self._summaries.get(C)
+        if fm is None:
+            fm = self._summaries[C] = self._summary.map(C)
+        out = np.asarray(fm(self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT))) \
+            if C else np.zeros((3 * K + 7, 0))
+        return TransientSummaries(
+            xc_m=out[:K].T, yc_m=out[K:2 * K].T, psic_rad=out[2 * K:3 * K].T,
+            v_end_mps=out[3 * K], beta_end_rad=out[3 * K + 1], r_end_radps=out[3 * K + 2],
+            v_min_mps=out[3 * K + 3], v_max_mps=out[3 * K + 4], stray_m=out[3 * K + 5], chord_m=out[3 * K + 6],
+            delta_end_rad=dT, lam_end=lT)
 
     def rollouts(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
                  delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientRollouts:
@@ -179,10 +282,7 @@ class TransientModel:
         fm = self._mapped.get(C)
         if fm is None:
             fm = self._mapped[C] = self._one.map(C)
-        Z = np.empty((len(_ROLLOUT_INPUTS), C))
-        Z[0], Z[1], Z[2], Z[3], Z[4] = v_mps, beta_rad, r_radps, delta0_rad, lam0
-        Z[5], Z[6] = dT, lT
-        flat = np.asarray(fm(Z))                              # (6, C (M+1)), child-major blocks
+        flat = np.asarray(fm(self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT)))                              # (6, C (M+1)), child-major blocks
         states = flat.reshape(len(StateIndex), C, self.steps + 1).transpose(1, 2, 0)
         delta = input_profile(np.full(C, delta0_rad), dT, self.steps, self.ramp_steps)
         lam = input_profile(np.full(C, lam0), lT, self.steps, self.ramp_steps)

@@ -110,3 +110,27 @@ def test_rk4_substeps_with_hermite_samples_match_the_simulator(vehicle, gravel):
         err = np.abs(fine.states - ro.states[i])
         assert np.max(np.hypot(err[:, S.X], err[:, S.Y])) < 0.01
         assert np.max(err[:, S.PSI]) < 0.005 and np.max(err[:, S.BETA]) < 0.005
+
+
+def test_summaries_are_the_rollouts_at_the_checks(vehicle, gravel):
+    """The search's summaries (compiled path) hold the rollouts' own numbers
+    at the check sub-steps and the end, and the stray equals the numpy rule
+    of PrimitiveLibrary._between_checks to 1e-12 m."""
+    from planner.primitives import PrimitiveLibrary
+    stride = 5
+    tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, substeps=2, check_stride=stride)
+    dT = np.array([-0.6, -0.2, 0.0, 0.3, 0.6])
+    lT = np.array([-0.5, 0.0, 0.4, 1.0, 1.5])
+    ro = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
+    sm = tm.summaries(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
+    ci = np.arange(stride, STEPS + 1, stride)
+    np.testing.assert_array_equal(sm.xc_m, ro.states[:, ci, S.X])
+    np.testing.assert_array_equal(sm.psic_rad, ro.states[:, ci, S.PSI])
+    np.testing.assert_array_equal(sm.beta_end_rad, ro.states[:, -1, S.BETA])
+    np.testing.assert_array_equal(sm.v_min_mps, ro.states[:, :, S.V].min(axis=1))
+    lib = PrimitiveLibrary.__new__(PrimitiveLibrary)          # only the geometry of the stray rule
+    lib.vehicle, lib.check_stride, lib.check_idx = vehicle, stride, ci
+    stray, chord = lib._between_checks(ro.states[:, :, S.X], ro.states[:, :, S.Y], ro.states[:, :, S.PSI])
+    assert np.all(stray > 0.0)
+    np.testing.assert_allclose(sm.stray_m, stray, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sm.chord_m, chord, rtol=0, atol=1e-12)
