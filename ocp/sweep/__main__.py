@@ -1,0 +1,140 @@
+"""``python -m ocp.sweep``: many scenarios on a Dask cluster.
+
+    python -m ocp.sweep --tracks T1,T2 [--surfaces S1,S2] [--vehicles V1] [--configs F1,F2]
+                        [--starts N] [--straight-starts] [--v0 MPS] [--ocp] [--N INT] [--ocp-config YAML]
+                        [--scheduler ADDRESS | --workers N] [--esm-cache DIR] [--retry-errors] [--dry-run]
+                        --out DIR
+
+One task per track x surface x vehicle x config x start point; each drives
+the planner once (and with ``--ocp`` solves the OCP from the same start).
+Writes ``DIR/results.csv`` row by row (a rerun with the same ``--out`` skips
+the rows already there), then ``DIR/summary.md`` and the pictures. Progress
+goes to stderr. Exit codes: 0 done, 1 done but some task raised (its row has
+status ``error``), 2 bad input (nothing run, nothing written).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
+from ocp.sweep.errors import SweepError
+
+PROG = "ocp.sweep"
+
+
+def _list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("give a comma-separated list of one or more names or files")
+    return items
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=f"python -m {PROG}", description="Sweep scenarios over a Dask cluster: "
+                                 "planner drives (and OCP solves) for every track, surface, vehicle, config and start.")
+    ap.add_argument("--tracks", type=_list, required=True, metavar="T1,T2",
+                    help="shipped track names or .yaml/.csv track files")
+    ap.add_argument("--surfaces", type=_list, default=["gravel"], metavar="S1,S2",
+                    help="surface names or YAML files (default gravel)")
+    ap.add_argument("--vehicles", type=_list, default=["reference_car"], metavar="V1,V2",
+                    help="vehicle names or YAML files (default reference_car)")
+    ap.add_argument("--configs", type=_list, default=["default"], metavar="F1,F2",
+                    help="planner config files or names in planner/configs (default: default)")
+    ap.add_argument("--starts", type=int, default=1, metavar="N",
+                    help="start points per closed lap, s0 = k L / N (default 1); an open road starts at 0 only")
+    ap.add_argument("--straight-starts", action="store_true",
+                    help="move each start of a closed lap forward to the first place where abs(kappa) <= 0.01 1/m "
+                         "for the next 40 m (both starts are recorded)")
+    ap.add_argument("--v0", type=float, default=None, metavar="MPS",
+                    help="start speed, m/s (default 13 on closed tracks, 12 on open)")
+    ap.add_argument("--ocp", action="store_true", help="also solve the minimum-time OCP from each start")
+    ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default one per metre)")
+    ap.add_argument("--ocp-config", type=Path, default=None, metavar="YAML",
+                    help="OCP settings file (sections weights/options/ipopt, see ocp.problem)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
+                         "(default: start a local cluster)")
+    ap.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="worker processes of the local cluster (default one per core)")
+    ap.add_argument("--esm-cache", type=Path, default=None, metavar="DIR",
+                    help="ESM cache folder the workers use (default their $XDG_CACHE_HOME/sbmp/esm)")
+    ap.add_argument("--retry-errors", action="store_true", help="run again the tasks whose stored row is an error")
+    ap.add_argument("--dry-run", action="store_true", help="print the task list and stop (nothing is run or written)")
+    ap.add_argument("--out", type=Path, required=True, metavar="DIR", help="results folder")
+    return ap
+
+
+def _duration(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}h{s // 60 % 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+def _progress_line(p) -> str:
+    r = p.row
+    if r["status"] == "error":
+        what = f"error: {r['error']}"
+    else:
+        what = r["status"] + (f" {float(r['finish_time_s']):.2f} s" if r["finish_time_s"] else "")
+        if r.get("ocp_status"):
+            what += f", OCP {float(r['ocp_time_s']):.2f} s" if r["ocp_time_s"] else f", OCP {r['ocp_status']}"
+        if r["ratio"]:
+            what += f", ratio {float(r['ratio']):.3f}"
+        if r.get("error"):
+            what += f" ({r['error']})"
+    wall = f"{float(r['wall_s']):.0f} s" if r["wall_s"] else "–"
+    return (f"{PROG}: [{p.done}/{p.total}] {p.task.label()}: {what} (task {wall}); "
+            f"elapsed {_duration(p.elapsed_s)}, about {_duration(p.remaining_s)} left")
+
+
+def _dry_run(tasks) -> None:
+    print("task  track  surface  vehicle  config  s0_nominal_m  s0_m  v0_mps  ocp")
+    for i, t in enumerate(tasks):
+        print(f"{i:4d}  {t.track_name}  {t.surface_name}  {t.vehicle_name}  {t.config_name}  "
+              f"{t.s0_nominal_m:.3f}  {t.s0_m:.3f}  {t.v0_mps:g}  {'yes' if t.ocp else 'no'}")
+
+
+def _body(argv: Sequence[str] | None) -> int:
+    from ocp.sweep.runner import run_sweep
+    from ocp.sweep.tasks import build_tasks
+
+    args = parser().parse_args(argv)
+    logging.getLogger("distributed").setLevel(logging.WARNING)     # Dask's own INFO lines are noise here
+    if args.scheduler is not None and args.workers is not None:
+        raise SweepError("--workers sets the size of the local cluster; with --scheduler the workers are "
+                         "those started for that scheduler")
+    if args.workers is not None and args.workers < 1:
+        raise SweepError(f"--workers must be >= 1, got {args.workers}")
+    tasks = build_tasks(args.tracks, surfaces=args.surfaces, vehicles=args.vehicles, configs=args.configs,
+                        starts=args.starts, v0_mps=args.v0, straight_starts=args.straight_starts, ocp=args.ocp,
+                        n_intervals=args.N, ocp_settings=args.ocp_config, cache_dir=args.esm_cache)
+    if args.dry_run:
+        _dry_run(tasks)
+        return EXIT_OK
+
+    def figures(rows, out):
+        from ocp.sweep.plots import save_figures
+
+        return save_figures(rows, out)
+
+    outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
+                        retry_errors=args.retry_errors, figures=figures,
+                        on_progress=lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
+    speed = (f", about {outcome.task_wall_s / outcome.wall_s:.2f} x faster than the tasks one after another"
+             if outcome.ran and outcome.wall_s > 0 else "")
+    print(f"{PROG}: {outcome.ran} tasks run ({outcome.skipped} already in {outcome.results_path}, "
+          f"{outcome.errors} errors) in {_duration(outcome.wall_s)} on {outcome.workers or 0} workers{speed}; "
+          f"wrote {outcome.results_path} and {outcome.summary_path}", file=sys.stderr)
+    return EXIT_SOLVER_FAILED if outcome.errors else EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    return run_cli(PROG, _body, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,196 @@
+"""Run a sweep on Dask: skip the tasks already answered in ``results.csv``,
+submit the others (one Dask task per scenario), write each row as it
+arrives, then ``summary.md``.
+
+The cluster is a :class:`distributed.LocalCluster` (one single-threaded
+worker process per core) unless a client or a scheduler address is given.
+Processes, not threads: the planner is pure Python and NumPy held by the GIL,
+and CasADi/Ipopt are not meant to be shared between threads.
+"""
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import logging
+import os
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from ocp.sweep.errors import SweepError
+from ocp.sweep.results import (RESULTS_NAME, SUMMARY_NAME, is_done, read_results, row_key, to_cells,
+                               write_results, write_summary)
+from ocp.sweep.tasks import SweepTask, _fmt_exc, error_row, run_task
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepProgress:
+    """Where a running sweep is, passed to the progress callback after each row.
+
+    Attributes:
+        done: tasks of this run finished so far.
+        total: tasks this run has to do (those not already in ``results.csv``).
+        skipped: tasks already answered in ``results.csv``.
+        elapsed_s: wall time since the first submission [s].
+        remaining_s: estimate of the wall time left [s] (elapsed / done x left).
+        task: the task just finished.
+        row: its row (cells as written).
+    """
+
+    done: int
+    total: int
+    skipped: int
+    elapsed_s: float
+    remaining_s: float
+    task: SweepTask
+    row: Mapping[str, str]
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepOutcome:
+    """What a sweep wrote.
+
+    Attributes:
+        rows: every row of ``results.csv`` (cells), in file order.
+        ran: tasks run now.
+        skipped: tasks found answered in ``results.csv``.
+        errors: rows of this run with status ``error``.
+        wall_s: wall time of this run's tasks, from the first submission [s].
+        task_wall_s: sum of this run's tasks' own wall times [s].
+        workers: workers of the cluster (None when nothing had to run).
+        results_path, summary_path: the files.
+    """
+
+    rows: list[dict[str, str]]
+    ran: int
+    skipped: int
+    errors: int
+    wall_s: float
+    task_wall_s: float
+    workers: int | None
+    results_path: Path
+    summary_path: Path
+
+
+FigureHook = Callable[[Sequence[Mapping[str, str]], Path], Sequence[tuple[str, str]]]
+
+
+def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = None, scheduler: str | None = None,
+              n_workers: int | None = None, retry_errors: bool = False,
+              on_progress: Callable[[SweepProgress], None] | None = None,
+              figures: FigureHook | None = None,
+              task_fn: Callable[[SweepTask], Mapping[str, Any]] = run_task) -> SweepOutcome:
+    """Run the tasks not yet answered in ``out_dir/results.csv``.
+
+    Args:
+        tasks: from :func:`ocp.sweep.tasks.build_tasks`.
+        out_dir: results folder (``results.csv``, ``summary.md`` and figures).
+        client: a :class:`distributed.Client` to use (left open).
+        scheduler: address of a running scheduler (``tcp://HOST:PORT``), used if no client.
+        n_workers: worker processes of the local cluster (default: one per core).
+        retry_errors: run again the tasks whose stored row is an error.
+        on_progress: called after each row is written.
+        figures: called with all rows and ``out_dir`` after the last row;
+            writes pictures there and returns their (title, file name) for the summary.
+        task_fn: the task (default :func:`ocp.sweep.tasks.run_task`); it must be
+            importable by the workers, take a task and return its row.
+
+    Raises:
+        SweepError: a ``results.csv`` of another layout, a scheduler that cannot be reached.
+    """
+    out = Path(out_dir)
+    results_path, summary_path = out / RESULTS_NAME, out / SUMMARY_NAME
+    stored = {row_key(r): r for r in read_results(results_path)}
+    order = list(dict.fromkeys([t.key() for t in tasks] + list(stored)))
+    todo = [t for t in tasks if not (t.key() in stored and is_done(stored[t.key()], want_ocp=t.ocp,
+                                                                    retry_errors=retry_errors))]
+    todo = list({t.key(): t for t in todo}.values())
+    skipped = len({t.key() for t in tasks}) - len(todo)
+    log.info("%d tasks, %d already in %s, %d to run", len(tasks), skipped, results_path, len(todo))
+
+    def rows_now() -> list[dict[str, str]]:
+        return [stored[k] for k in order if k in stored]
+
+    wall, busy, errors, workers = 0.0, 0.0, 0, None
+    if todo:
+        out.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        done = 0
+        with _cluster(client, scheduler, n_workers) as cl:
+            workers = len(cl.scheduler_info().get("workers", {}))
+            for task, row in _results(cl, todo, task_fn):
+                cells = to_cells(row)
+                stored[task.key()] = cells
+                write_results(results_path, rows_now())
+                done += 1
+                errors += cells["status"] == "error"
+                busy += float(row.get("wall_s") or 0.0)
+                elapsed = time.perf_counter() - t0
+                if on_progress is not None:
+                    on_progress(SweepProgress(done=done, total=len(todo), skipped=skipped, elapsed_s=elapsed,
+                                              remaining_s=elapsed / done * (len(todo) - done), task=task,
+                                              row=cells))
+        wall = time.perf_counter() - t0
+    rows = rows_now()
+    if rows and (todo or not summary_path.is_file()):     # a rerun with nothing to do keeps the summary (and its timing)
+        figs = list(figures(rows, out)) if figures is not None else []
+        write_summary(summary_path, rows, figures=figs,
+                      timing={"wall_s": wall, "task_wall_s": busy, "tasks_run": len(todo), "workers": workers}
+                      if todo else None)
+    return SweepOutcome(rows=rows, ran=len(todo), skipped=skipped, errors=errors, wall_s=wall, task_wall_s=busy,
+                        workers=workers, results_path=results_path, summary_path=summary_path)
+
+
+class _cluster:
+    """Context manager yielding a client: the given one (left open), one on
+    ``scheduler``, or one on a new :class:`distributed.LocalCluster`."""
+
+    def __init__(self, client: Any, scheduler: str | None, n_workers: int | None):
+        self.client, self.scheduler, self.n_workers = client, scheduler, n_workers
+        self._owned: list[Any] = []
+
+    def __enter__(self):
+        if self.client is not None:
+            return self.client
+        from distributed import Client, LocalCluster
+
+        if self.scheduler is not None:
+            try:
+                c = Client(self.scheduler, timeout="10s")
+            except (OSError, asyncio.TimeoutError, TimeoutError) as exc:
+                raise SweepError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from None
+            self._owned.append(c)
+            return c
+        n = self.n_workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0")     # a free port: other clusters may run here
+        self._owned.append(cluster)
+        c = Client(cluster)
+        self._owned.append(c)
+        return c
+
+    def __exit__(self, *exc):
+        for obj in reversed(self._owned):
+            obj.close()
+        return False
+
+
+def _results(client: Any, tasks: Sequence[SweepTask], task_fn: Callable):
+    """(task, row) as the tasks finish; a task whose future fails (the task
+    function raised, or its worker died) gives an error row."""
+    from distributed import as_completed
+
+    run = uuid.uuid4().hex[:8]
+    futures = {client.submit(task_fn, t, key=f"sweep-{run}-{i}", pure=False): t for i, t in enumerate(tasks)}
+    for fut in as_completed(list(futures)):
+        task = futures.pop(fut)
+        try:
+            row = dict(fut.result())
+        except (Exception, asyncio.CancelledError) as exc:
+            log.warning("task %s failed on its worker: %s", task.label(), exc)
+            row = error_row(task, "worker: " + _fmt_exc(exc))
+        fut.release()
+        yield task, row

@@ -1,0 +1,338 @@
+"""The task list of a sweep and the task itself.
+
+A :class:`SweepTask` is one scenario: a track, a surface, a vehicle, a
+planner config and a start point (arc length ``s0_m`` on the centreline,
+heading along the road, speed ``v0_mps``, beta = r = 0). :func:`run_task`
+drives it once with the receding-horizon planner (the same library calls as
+:func:`planner.drive.drive_scenario`, so its row equals a single
+``python -m planner drive`` of the scenario), optionally solves the OCP
+from the same start, and returns one result row. It is pure: the row
+depends on the task alone (apart from the wall-clock columns).
+
+Every file a task names is an absolute path (or a shipped name), so a task
+runs the same in a worker started anywhere.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ocp.sweep.errors import SweepError
+
+log = logging.getLogger(__name__)
+
+#: The straight-start rule (issue "laps"): a start is moved forward to the
+#: first place where abs(kappa) <= STRAIGHT_KAPPA_1PM [1/m] ...
+STRAIGHT_KAPPA_1PM = 0.01
+#: ... for the next STRAIGHT_LENGTH_M [m] of road.
+STRAIGHT_LENGTH_M = 40.0
+#: Station spacing [m] at which the straight-start rule samples the curvature.
+STRAIGHT_STEP_M = 0.25
+
+DEFAULT_CONFIG_NAME = "default"
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepTask:
+    """One scenario of a sweep.
+
+    Attributes:
+        track: what :func:`planner.road.load_road` is given (absolute path or shipped name).
+        track_name: the road's name (the ``track`` column).
+        vehicle, surface: what :func:`esm.params.load_vehicle` / ``load_surface`` are given.
+        vehicle_name, surface_name: their ``name`` fields (the columns).
+        config: planner config file (absolute path; None = the shipped default).
+        config_name: the file's stem (``default`` for the shipped default).
+        s0_nominal_m: start before the straight-start rule [m].
+        s0_m: start used [m].
+        v0_mps: start speed [m/s].
+        surface_D: peak friction coefficient D of the surface [-].
+        ocp: also solve the minimum-time OCP from the same start.
+        n_intervals: OCP mesh (None: one interval per metre).
+        ocp_settings: OCP settings YAML (absolute path; None = defaults).
+        cache_dir: ESM cache folder (None: :func:`esm.manifold.default_cache_dir` of the worker).
+    """
+
+    track: str
+    track_name: str
+    vehicle: str
+    vehicle_name: str
+    surface: str
+    surface_name: str
+    config: str | None
+    config_name: str
+    s0_nominal_m: float
+    s0_m: float
+    v0_mps: float
+    surface_D: float
+    ocp: bool = False
+    n_intervals: int | None = None
+    ocp_settings: str | None = None
+    cache_dir: str | None = None
+
+    def key(self) -> tuple:
+        """What identifies the task in ``results.csv`` (see :func:`ocp.sweep.results.row_key`)."""
+        return (self.track_name, self.vehicle_name, self.surface_name, self.config_name,
+                _round(self.s0_nominal_m), _round(self.v0_mps))
+
+    def label(self) -> str:
+        """Short text for progress lines."""
+        s0 = f"s0 {self.s0_m:.1f} m" + (f" (nominal {self.s0_nominal_m:.1f})" if self.s0_m != self.s0_nominal_m else "")
+        return f"{self.track_name} / {self.surface_name} / {self.vehicle_name} / {self.config_name}, {s0}"
+
+
+def _round(x: float) -> float:
+    """Key precision of arc lengths and speeds: 1 um, 1 um/s."""
+    return round(float(x), 6)
+
+
+def start_points(road: Any, n: int) -> list[float]:
+    """Nominal starts [m]: ``k L / n`` for k = 0..n-1 on a closed road; only
+    0 on an open road.
+
+    Raises:
+        SweepError: n < 1.
+    """
+    if n < 1:
+        raise SweepError(f"the number of start points must be >= 1, got {n}")
+    if not road.closed:
+        return [0.0]
+    return [k * float(road.length_m) / n for k in range(n)]
+
+
+def straight_start(road: Any, s_nominal_m: float, *, kappa_max_1pm: float = STRAIGHT_KAPPA_1PM,
+                   length_m: float = STRAIGHT_LENGTH_M, step_m: float = STRAIGHT_STEP_M) -> float:
+    """The first station at or after ``s_nominal_m`` (on a closed road, going
+    on round the lap) from which ``abs(kappa) <= kappa_max_1pm`` [1/m] for the
+    next ``length_m`` [m]. Stations are ``s_nominal_m + j step_m``, so a start
+    already on such a straight stays where it is.
+
+    Returns:
+        the start [m] in ``[0, L)`` of a closed road.
+
+    Raises:
+        SweepError: an open road (the rule is for laps), or no such straight on the lap.
+    """
+    if not road.closed:
+        raise SweepError(f"'{road.name}' is an open road: the straight-start rule applies to closed laps")
+    L = float(road.length_m)
+    n_win = int(math.ceil(length_m / step_m))
+    j = np.arange(int(math.ceil(L / step_m)) + n_win + 1)
+    s = np.mod(s_nominal_m + j * step_m, L)
+    bent = (np.abs(np.asarray(road.kappa(s), dtype=float)) > kappa_max_1pm).astype(int)
+    # bent stations within the window [j, j + n_win] of each candidate j
+    csum = np.concatenate([[0], np.cumsum(bent)])
+    n_cand = len(j) - n_win
+    in_window = csum[n_win + 1:n_win + 1 + n_cand] - csum[:n_cand]
+    ok = np.flatnonzero((in_window == 0) & (j[:n_cand] * step_m < L))
+    if not ok.size:
+        raise SweepError(f"'{road.name}': no stretch of {length_m:g} m with abs(kappa) <= {kappa_max_1pm:g} 1/m "
+                         "on the lap (drop --straight-starts)")
+    return float(s[ok[0]])
+
+
+def _resolve(arg: str | Path) -> str:
+    """An existing file as an absolute path (workers may run elsewhere), else the name as given."""
+    p = Path(arg).expanduser()
+    return str(p.resolve()) if p.is_file() else str(arg)
+
+
+def _resolve_config(arg: str | Path | None) -> tuple[str | None, str]:
+    """(path or None, name) of a planner config: a file, or a name of ``planner/configs``."""
+    from planner.config import CONFIG_DIR
+
+    if arg is None or str(arg) == DEFAULT_CONFIG_NAME:
+        return None, DEFAULT_CONFIG_NAME
+    p = Path(arg).expanduser()
+    if not p.is_file() and not p.suffix and (CONFIG_DIR / f"{arg}.yaml").is_file():
+        p = CONFIG_DIR / f"{arg}.yaml"
+    if not p.is_file():
+        raise SweepError(f"{arg}: planner config not found (a file, or a name in {CONFIG_DIR})")
+    return str(p.resolve()), p.stem
+
+
+def _unique(kind: str, names: Sequence[str]) -> None:
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise SweepError(f"two {kind}s have the name '{n}': the rows could not tell them apart")
+        seen.add(n)
+
+
+def build_tasks(tracks: Sequence[str | Path], *, surfaces: Sequence[str | Path] = ("gravel",),
+                vehicles: Sequence[str | Path] = ("reference_car",),
+                configs: Sequence[str | Path | None] = (None,), starts: int = 1, v0_mps: float | None = None,
+                straight_starts: bool = False, ocp: bool = False, n_intervals: int | None = None,
+                ocp_settings: str | Path | None = None, cache_dir: str | Path | None = None) -> list[SweepTask]:
+    """Check every input and list the tasks: for each track, surface, vehicle,
+    config and start point (in that nesting order) one :class:`SweepTask`.
+
+    Args:
+        tracks: shipped track names or track files.
+        surfaces, vehicles: shipped names or YAML files.
+        configs: planner config files or names in ``planner/configs`` (None: the default).
+        starts: start points per closed lap (``s0 = k L / starts``); an open road has only s0 = 0.
+        v0_mps: start speed [m/s] (default 13 closed, 12 open, as ``planner drive``).
+        straight_starts: move each start of a closed lap forward by :func:`straight_start`.
+        ocp: also solve the OCP from each start.
+        n_intervals: OCP mesh intervals (default one per metre).
+        ocp_settings: OCP settings YAML (see :func:`ocp.problem.load_settings`).
+        cache_dir: ESM cache folder of the workers (default their own default).
+
+    Raises:
+        esm.common.errors.EsmError: an unknown or malformed track, surface,
+            vehicle, config or settings file, a speed outside a car's range,
+            a name given twice, no straight on a lap (:class:`SweepError` and
+            the loaders' errors).
+    """
+    from esm.params import load_surface, load_vehicle
+    from ocp.problem import DEFAULT_V0_CLOSED_MPS, DEFAULT_V0_OPEN_MPS, load_settings
+    from planner.config import load_planner_config
+    from planner.road import load_road
+
+    if not tracks:
+        raise SweepError("give at least one track")
+    if n_intervals is not None and n_intervals < 4:
+        raise SweepError(f"the OCP mesh needs at least 4 intervals, got {n_intervals}")
+    roads = [(_resolve(t), load_road(_resolve(t))) for t in tracks]
+    surfs = [(_resolve(s), load_surface(_resolve(s))) for s in surfaces]
+    vehs = [(_resolve(v), load_vehicle(_resolve(v))) for v in vehicles]
+    cfgs = [_resolve_config(c) for c in configs]
+    for path, _ in cfgs:
+        load_planner_config(path)
+    settings = str(Path(ocp_settings).expanduser().resolve()) if ocp_settings is not None else None
+    if settings is not None:
+        load_settings(settings)
+    _unique("track", [r.name for _, r in roads])
+    _unique("surface", [s.name for _, s in surfs])
+    _unique("vehicle", [v.name for _, v in vehs])
+    _unique("config", [n for _, n in cfgs])
+    if v0_mps is not None and not (math.isfinite(v0_mps) and v0_mps > 0):
+        raise SweepError(f"v0 must be a positive speed in m/s, got {v0_mps}")
+    cache = str(Path(cache_dir).expanduser().resolve()) if cache_dir is not None else None
+    tasks = []
+    for t_arg, road in roads:
+        v0 = v0_mps if v0_mps is not None else (DEFAULT_V0_CLOSED_MPS if road.closed else DEFAULT_V0_OPEN_MPS)
+        for _, veh in vehs:
+            if not veh.v_min_mps <= v0 <= veh.v_max_mps:
+                raise SweepError(f"v0 = {v0} m/s is outside the speed range of '{veh.name}' "
+                                 f"[{veh.v_min_mps}, {veh.v_max_mps}] m/s")
+        pairs = [(s, straight_start(road, s) if straight_starts and road.closed else s)
+                 for s in start_points(road, starts)]
+        for s_arg, surf in surfs:
+            for v_arg, veh in vehs:
+                for c_path, c_name in cfgs:
+                    for s_nom, s_used in pairs:
+                        tasks.append(SweepTask(
+                            track=t_arg, track_name=str(road.name), vehicle=v_arg, vehicle_name=veh.name,
+                            surface=s_arg, surface_name=surf.name, config=c_path, config_name=c_name,
+                            s0_nominal_m=float(s_nom), s0_m=float(s_used), v0_mps=float(v0),
+                            surface_D=float(surf.D), ocp=bool(ocp), n_intervals=n_intervals,
+                            ocp_settings=settings, cache_dir=cache))
+    return tasks
+
+
+@functools.lru_cache(maxsize=None)
+def _manifold(vehicle: Any, surface: Any, cache_dir: str | None) -> Any:
+    """The ESM of (vehicle, surface), once per worker process (memoised here
+    and cached on disk by :func:`esm.manifold.load_or_build`)."""
+    from esm.manifold import load_or_build
+
+    return load_or_build(vehicle, surface, cache_dir=cache_dir)
+
+
+def _fmt_exc(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def task_row_base(task: SweepTask) -> dict[str, Any]:
+    """The identity columns of a task's row (the rest empty)."""
+    return {"track": task.track_name, "vehicle": task.vehicle_name, "surface": task.surface_name,
+            "config": task.config_name, "s0_m": task.s0_m, "v0_mps": task.v0_mps,
+            "s0_nominal_m": task.s0_nominal_m, "surface_D": task.surface_D}
+
+
+def error_row(task: SweepTask, message: str, wall_s: float | None = None) -> dict[str, Any]:
+    """The row of a task that raised: status ``error`` and the message."""
+    return task_row_base(task) | {"status": "error", "completed": False, "error": message, "wall_s": wall_s}
+
+
+def run_task(task: SweepTask) -> dict[str, Any]:
+    """Drive one scenario (and with ``task.ocp`` solve its OCP); return its row.
+
+    The drive is :func:`planner.drive.drive` of a :class:`planner.search.Planner`
+    built exactly as :func:`planner.drive.drive_scenario` builds it, from
+    :func:`planner.drive.start_state` at ``task.s0_m``, one lap of a closed
+    road. Any exception becomes a row with ``status`` ``error`` and the
+    message (an OCP that raises keeps the drive's figures, with ``ocp_status``
+    ``error``); this function itself does not raise.
+
+    Returns:
+        a dict keyed by the columns of :mod:`ocp.sweep.results`.
+    """
+    t0 = time.perf_counter()
+    try:
+        row, objects = _drive_row(task)
+    except Exception as exc:       # a fault of one task must not stop the sweep
+        log.info("task %s raised: %s", task.label(), exc)
+        return error_row(task, _fmt_exc(exc), time.perf_counter() - t0)
+    row["drive_wall_s"] = time.perf_counter() - t0
+    if task.ocp:
+        row |= _ocp_columns(task, row, *objects)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
+    """The drive's columns, and the (road, vehicle, surface) it used."""
+    from esm.params import load_surface, load_vehicle
+    from planner.config import load_planner_config
+    from planner.drive import drive, start_state
+    from planner.road import load_road
+    from planner.search import Planner
+
+    vehicle, surface = load_vehicle(task.vehicle), load_surface(task.surface)
+    config = load_planner_config(task.config)
+    road = load_road(task.track)
+    manifold = _manifold(vehicle, surface, task.cache_dir)
+    planner = Planner(manifold, road, vehicle, surface, config)
+    res = drive(planner, start_state(road, task.v0_mps, s_m=task.s0_m), laps=1)
+    pt = np.asarray(res.plan_time_ms, dtype=float)
+    stats = (float(np.median(pt)), float(np.percentile(pt, 95)), float(np.max(pt))) if pt.size else (None,) * 3
+    return task_row_base(task) | {
+        "status": res.status, "completed": bool(res.completed),
+        "finish_time_s": float(res.finish_time_s) if res.finish_time_s is not None else None,
+        "max_abs_beta_rad": float(res.max_abs_beta_rad), "drift_time_share": float(res.drift_time_share),
+        "plan_time_median_ms": stats[0], "plan_time_p95_ms": stats[1], "plan_time_max_ms": stats[2],
+        "failed_plans": int(res.failed_plans), "unsafe_plans": int(res.unsafe_plans),
+        "replans": int(res.replans), "on_road": bool(res.on_road), "error": None}, (road, vehicle, surface)
+
+
+def _ocp_columns(task: SweepTask, row: dict[str, Any], road: Any, vehicle: Any, surface: Any) -> dict[str, Any]:
+    """OCP figures of the task's scenario (from the objects of the drive)."""
+    from ocp.optimize import solve
+    from ocp.problem import load_settings, scenario_problem
+
+    t0 = time.perf_counter()
+    try:
+        settings = load_settings(task.ocp_settings) if task.ocp_settings is not None else None
+        problem = scenario_problem(road, v0_mps=task.v0_mps, n_intervals=task.n_intervals,
+                                   vehicle=vehicle, surface=surface, settings=settings,
+                                   s0_m=task.s0_m)
+        res = solve(problem)
+    except Exception as exc:
+        log.info("OCP of task %s raised: %s", task.label(), exc)
+        return {"ocp_status": "error", "error": "ocp: " + _fmt_exc(exc), "ocp_wall_s": time.perf_counter() - t0}
+    ocp_time = float(res.min_time_s) if res.success else None
+    fin = row.get("finish_time_s")
+    ratio = fin / ocp_time if fin is not None and ocp_time else None
+    return {"ocp_time_s": ocp_time, "ratio": ratio, "ocp_status": res.status, "ocp_iterations": int(res.iterations),
+            "ocp_wall_s": time.perf_counter() - t0}
