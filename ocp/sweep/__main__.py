@@ -102,7 +102,6 @@ def _body(argv: Sequence[str] | None) -> int:
     from ocp.sweep.tasks import build_tasks
 
     args = parser().parse_args(argv)
-    logging.getLogger("distributed").setLevel(logging.WARNING)     # Dask's own INFO lines are noise here
     if args.scheduler is not None and args.workers is not None:
         raise SweepError("--workers sets the size of the local cluster; with --scheduler the workers are "
                          "those started for that scheduler")
@@ -115,6 +114,10 @@ def _body(argv: Sequence[str] | None) -> int:
         _dry_run(tasks)
         return EXIT_OK
 
+    import distributed  # noqa: F401  (its import sets its loggers' levels; quieten them after it)
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)     # Dask's own INFO lines are noise here
+
     def figures(rows, out):
         from ocp.sweep.plots import save_figures
 
@@ -123,8 +126,8 @@ def _body(argv: Sequence[str] | None) -> int:
     outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
                         retry_errors=args.retry_errors, figures=figures,
                         on_progress=lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
-    speed = (f", about {outcome.task_wall_s / outcome.wall_s:.2f} x faster than the tasks one after another"
-             if outcome.ran and outcome.wall_s > 0 else "")
+    speed = (f" (the tasks' own times add up to {_duration(outcome.task_wall_s)}, "
+             f"{outcome.task_wall_s / outcome.wall_s:.2f} x that)" if outcome.ran and outcome.wall_s > 0 else "")
     print(f"{PROG}: {outcome.ran} tasks run ({outcome.skipped} already in {outcome.results_path}, "
           f"{outcome.errors} errors) in {_duration(outcome.wall_s)} on {outcome.workers or 0} workers{speed}; "
           f"wrote {outcome.results_path} and {outcome.summary_path}", file=sys.stderr)

@@ -72,20 +72,22 @@ def laptime_vs_friction(rows: Sequence[Mapping[str, str]]) -> bytes:
     track (mean over its completed starts, each start as a dot); the OCP's
     lap times dashed where solved."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for track in dict.fromkeys(r["track"] for r in rows):
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, track in enumerate(dict.fromkeys(r["track"] for r in rows)):
+        color = cycle[i % len(cycle)]
         sel = [r for r in rows if r["track"] == track and number(r.get("surface_D")) is not None]
         Ds = sorted({number(r["surface_D"]) for r in sel})
         pts = [(number(r["surface_D"]), number(r["finish_time_s"])) for r in sel
                if _done(r) and number(r["finish_time_s"]) is not None]
-        sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=12, alpha=0.5)
+        ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=12, alpha=0.5, color=color)
         mean = [(D, sum(y for d, y in pts if d == D) / sum(d == D for d, _ in pts)) for D in Ds
                 if any(d == D for d, _ in pts)]
-        ax.plot([m[0] for m in mean], [m[1] for m in mean], "-", color=sc.get_facecolor()[0], label=f"{track}: planner")
+        ax.plot([m[0] for m in mean], [m[1] for m in mean], "-", color=color, label=f"{track}: planner")
         opt = [(number(r["surface_D"]), number(r["ocp_time_s"])) for r in sel if number(r["ocp_time_s"]) is not None]
         omean = [(D, sum(y for d, y in opt if d == D) / sum(d == D for d, _ in opt)) for D in Ds
                  if any(d == D for d, _ in opt)]
         if omean:
-            ax.plot([m[0] for m in omean], [m[1] for m in omean], "--", color=sc.get_facecolor()[0],
+            ax.plot([m[0] for m in omean], [m[1] for m in omean], "--", color=color,
                     label=f"{track}: OCP")
     ax.set_xlabel("peak friction coefficient D (-)")
     ax.set_ylabel("lap time (s)")

@@ -184,7 +184,10 @@ def _results(client: Any, tasks: Sequence[SweepTask], task_fn: Callable):
     from distributed import as_completed
 
     run = uuid.uuid4().hex[:8]
-    futures = {client.submit(task_fn, t, key=f"sweep-{run}-{i}", pure=False): t for i, t in enumerate(tasks)}
+    # Longest drives first (Dask runs higher priorities first): fewer idle
+    # workers at the end of a sweep whose tasks differ in length.
+    futures = {client.submit(task_fn, t, key=f"sweep-{run}-{i}", pure=False, priority=int(t.distance_m)): t
+               for i, t in enumerate(tasks)}
     for fut in as_completed(list(futures)):
         task = futures.pop(fut)
         try:

@@ -58,6 +58,8 @@ class SweepTask:
         n_intervals: OCP mesh (None: one interval per metre).
         ocp_settings: OCP settings YAML (absolute path; None = defaults).
         cache_dir: ESM cache folder (None: :func:`esm.manifold.default_cache_dir` of the worker).
+        distance_m: road length the drive covers [m] (a lap, or to the finish
+            line): the runner starts the longest tasks first.
     """
 
     track: str
@@ -76,6 +78,7 @@ class SweepTask:
     n_intervals: int | None = None
     ocp_settings: str | None = None
     cache_dir: str | None = None
+    distance_m: float = 0.0
 
     def key(self) -> tuple:
         """What identifies the task in ``results.csv`` (see :func:`ocp.sweep.results.row_key`)."""
@@ -235,7 +238,8 @@ def build_tasks(tracks: Sequence[str | Path], *, surfaces: Sequence[str | Path] 
                             surface=s_arg, surface_name=surf.name, config=c_path, config_name=c_name,
                             s0_nominal_m=float(s_nom), s0_m=float(s_used), v0_mps=float(v0),
                             surface_D=float(surf.D), ocp=bool(ocp), n_intervals=n_intervals,
-                            ocp_settings=settings, cache_dir=cache))
+                            ocp_settings=settings, cache_dir=cache,
+                            distance_m=float(road.length_m if road.closed else road.finish_s_m)))
     return tasks
 
 
