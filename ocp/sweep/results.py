@@ -55,12 +55,15 @@ def number(text: Any) -> float | None:
 
 def row_key(row: Mapping[str, Any]) -> tuple:
     """What identifies a row: track, vehicle, surface, config, the nominal
-    start [m] (``s0_m`` where there is no ``s0_nominal_m``) and v0 [m/s]
-    (same as :meth:`ocp.sweep.tasks.SweepTask.key`)."""
-    s0 = number(row.get("s0_nominal_m"))
-    s0 = number(row.get("s0_m")) if s0 is None else s0
+    start and the start used [m] (the nominal is ``s0_m`` where there is no
+    ``s0_nominal_m``) and v0 [m/s] (as :meth:`ocp.sweep.tasks.SweepTask.key`)."""
+    def r6(x: float | None) -> float:
+        return round(x, 6) if x is not None else math.nan
+
+    s0 = number(row.get("s0_m"))
+    s0n = number(row.get("s0_nominal_m"))
     return (str(row["track"]), str(row["vehicle"]), str(row["surface"]), str(row["config"]),
-            round(s0 if s0 is not None else math.nan, 6), round(number(row["v0_mps"]) or math.nan, 6))
+            r6(s0 if s0n is None else s0n), r6(s0), r6(number(row["v0_mps"])))
 
 
 def to_cells(row: Mapping[str, Any]) -> dict[str, str]:

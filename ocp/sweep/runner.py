@@ -120,7 +120,9 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
         t0 = time.perf_counter()
         done = 0
         with _cluster(client, scheduler, n_workers) as cl:
-            workers = len(cl.scheduler_info().get("workers", {}))
+            workers = len(cl.nthreads())
+            if not workers:
+                log.warning("the scheduler has no workers yet: the tasks wait for one")
             for task, row in _results(cl, todo, task_fn):
                 cells = to_cells(row)
                 stored[task.key()] = cells

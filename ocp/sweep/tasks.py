@@ -83,7 +83,7 @@ class SweepTask:
     def key(self) -> tuple:
         """What identifies the task in ``results.csv`` (see :func:`ocp.sweep.results.row_key`)."""
         return (self.track_name, self.vehicle_name, self.surface_name, self.config_name,
-                _round(self.s0_nominal_m), _round(self.v0_mps))
+                _round(self.s0_nominal_m), _round(self.s0_m), _round(self.v0_mps))
 
     def label(self) -> str:
         """Short text for progress lines."""

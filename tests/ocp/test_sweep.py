@@ -15,7 +15,8 @@ import pytest
 from esm.manifold import load_or_build
 from ocp.sweep import COLUMNS, build_tasks, run_sweep, start_points, straight_start
 from ocp.sweep.__main__ import main
-from ocp.sweep.results import ALL_COLUMNS, read_results, row_key, write_results
+from ocp.sweep.results import ALL_COLUMNS, read_results, row_key, to_cells, write_results
+from ocp.sweep.tasks import error_row
 from planner.drive import drive_scenario
 from planner.road import load_road
 
@@ -158,6 +159,16 @@ def test_start_points_and_the_straight_start_rule():
     assert end_r20 <= s <= end_r20 + 0.25
     # wraps round the lap: from inside the last corner (R 30 m) to just after it, the start straight
     assert straight_start(mixed, L - 81.0) == pytest.approx(L - 80.0, abs=0.25)
+
+
+def test_a_row_is_found_again_by_its_task():
+    moved = build_tasks(["mixed_circuit"], starts=8, straight_starts=True)
+    plain = build_tasks(["mixed_circuit"], starts=8)
+    for t in moved + plain:
+        assert row_key(to_cells(error_row(t, "x"))) == t.key()        # through the CSV cells and back
+    # the same nominal start moved by the straight-start rule is another task
+    assert moved[0].key() == plain[0].key() and moved[1].key() != plain[1].key()
+    assert moved[1].s0_nominal_m == plain[1].s0_m and moved[1].s0_m > plain[1].s0_m
 
 
 def test_cli_bad_input_and_dry_run(tmp_path, capsys):
