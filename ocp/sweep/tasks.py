@@ -138,7 +138,8 @@ def straight_start(road: Any, s_nominal_m: float, *, kappa_max_1pm: float = STRA
     if not ok.size:
         raise SweepError(f"'{road.name}': no stretch of {length_m:g} m with abs(kappa) <= {kappa_max_1pm:g} 1/m "
                          "on the lap (drop --straight-starts)")
-    return float(s[ok[0]])
+    s0 = float(s[ok[0]])
+    return s0 if s0 < L else 0.0        # np.mod may round up to L itself
 
 
 def _resolve(arg: str | Path) -> str:
