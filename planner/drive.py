@@ -172,11 +172,12 @@ class _Reference:
     inputs: np.ndarray
     s_m: np.ndarray
     family: np.ndarray
+    keys: np.ndarray
     i_now: int = 0
 
     @classmethod
     def of(cls, plan: Plan) -> "_Reference":
-        return cls(plan.t_s, plan.states, plan.inputs, plan.s_m, _sample_families(plan))
+        return cls(plan.t_s, plan.states, plan.inputs, plan.s_m, _sample_families(plan), _sample_keys(plan))
 
     @property
     def last(self) -> int:
@@ -191,7 +192,29 @@ class _Reference:
         self.inputs = np.concatenate([self.inputs[keep], plan.inputs])
         self.s_m = np.concatenate([self.s_m[keep], plan.s_m])
         self.family = np.concatenate([self.family[keep], _sample_families(plan)])
+        self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)])
         self.i_now = 0
+
+    def start_at(self, i: int) -> State:
+        """The state to plan from at sample ``i``: at a primitive boundary
+        the start the plan's next primitive is computed from (its node key),
+        elsewhere the sample itself."""
+        st = State.from_arrays(self.states[i], self.inputs[i])
+        k = self.keys[i]
+        if np.all(np.isfinite(k)):
+            st = dataclasses.replace(st, v_mps=float(k[0]), beta_rad=float(k[1]), r_radps=float(k[2]),
+                                     delta_rad=float(k[3]), lam=float(k[4]))
+        return st
+
+
+def _sample_keys(plan: Plan) -> np.ndarray:
+    """(N, 5) each sample's start key ``(v, beta, r, delta, lam)`` where a
+    primitive starts (the root and every node), NaN elsewhere."""
+    keys = np.full((len(plan.t_s), 5), np.nan)
+    if plan.node_keys is not None and plan.depth:
+        M = (len(plan.t_s) - 1) // plan.depth
+        keys[::M] = plan.node_keys
+    return keys
 
 
 def _sample_families(plan: Plan) -> np.ndarray:
@@ -372,7 +395,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
-    pred = State.from_arrays(ref.states[i_pred], ref.inputs[i_pred])
+    pred = ref.start_at(i_pred)
     p = make_plan(pred, float(ref.t_s[i_pred]), float(ref.s_m[i_pred]), cycle)
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may

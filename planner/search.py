@@ -176,6 +176,13 @@ class Plan:
         stats: :class:`PlanStats`.
         tail_safe: True if the plan's last state has a recovery (the
             fail-safe tail, :meth:`Planner.has_recovery`), or the check is off.
+        node_keys: (depth+1, 5) the start each primitive's children are
+            computed from, ``(v, beta, r, delta, lam)`` as
+            :class:`planner.primitives.StartKey`: the root's, then each
+            node's (the model's end states snapped to the lattices). The
+            next primitive of the plan starts from it; replanning from a node
+            starts there too, so the committed plan's own next primitives are
+            among the new search's children.
     """
 
     t_s: np.ndarray
@@ -188,6 +195,7 @@ class Plan:
     tree: ExploredTree | None
     stats: PlanStats
     tail_safe: bool = True
+    node_keys: np.ndarray | None = None
 
     @property
     def depth(self) -> int:
@@ -725,5 +733,6 @@ class Planner:
         s_approx = self.road.unwrap_progress(s_approx, s_root)
         s_ex, d_ex = self.road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=self.road.wrap_s(s_approx))
         s_ex = self.road.unwrap_progress(s_ex, s_approx)
+        node_keys = np.array([tuple(nodes.start[0])] + [tuple(nodes.start[nid]) for nid in chain], dtype=float)
         return Plan(t, states, inputs, s_ex, d_ex, node_states, families, None,
-                    PlanStats(0, 0, 0, 0.0, len(chain), "", 0, 0))
+                    PlanStats(0, 0, 0, 0.0, len(chain), "", 0, 0), node_keys=node_keys)
