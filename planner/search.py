@@ -405,7 +405,7 @@ class Planner:
                 road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
                 vehicle.width_m, timing.primitive_duration_s, timing.horizon_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
-                beta_max_rad=costs.envelope_beta_max_rad)
+                beta_max_rad=costs.envelope_beta_max_rad, friction_ellipse=True)
         #: Tightest radius [m] of an inside road edge (inf on a straight road):
         #: a chord between two checked corner positions can cut into an inside
         #: edge by at most chord^2 / (8 R); floored at 1 m.
