@@ -44,41 +44,30 @@ class TopSpeedBound:
         return top_speed_distance_m(np.asarray(v_mps, dtype=float), k_rem * self.Ts, self.a, self.v_max)
 
 
-def rear_braking_share(surface, lam_min: float, mu_y: np.ndarray, n_lam: int = 201, n_alpha: int = 401) -> np.ndarray:
-    """Share [-] of the straight-line braking friction the rear tyre keeps
-    while it also carries the lateral friction ``mu_y`` [-] (isotropic
-    combined-slip Magic Formula, slips within ``lam_min <= lam <= 0``):
-    ``max{-mu_x : mu_y(lam, alpha) >= mu_y}`` over the same at ``mu_y = 0``,
-    at most 1. On a tyre whose friction still rises at the slip bound the
-    extra side slip costs (almost) nothing; past a peak inside the bounds the
-    friction circle binds and the share falls to 0 at ``mu_y = D``."""
+def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray) -> np.ndarray:
+    """Share [-] of the straight-line braking a tyre can keep while it also
+    carries the lateral friction ``mu_y`` [-]: the friction circle of the
+    isotropic Magic Formula leaves ``sqrt(D^2 - mu_y^2)`` for braking, against
+    the ``mu_x`` that straight-line braking uses at its slip ``lam_brake``
+    (:func:`esm.limits.longitudinal_limits`), at most 1. Where braking is
+    limited by the slip bound (gravel: the friction still rises there) the
+    share stays 1 until the circle binds; where the braking slip sits at the
+    tyre's peak (snow) it falls as ``sqrt(1 - (mu_y / D)^2)``."""
     from esm.model import tyre_friction
-    lam = np.linspace(lam_min, 0.0, n_lam)[:, None]
-    alpha = np.linspace(0.0, 1.5, n_alpha)[None, :]
-    mx, my = tyre_friction(surface, lam, alpha)
-    brake = np.maximum(-mx, 0.0).ravel()
-    my = my.ravel()
-    order = np.argsort(-my)
-    best = np.maximum.accumulate(brake[order])      # best braking with mu_y >= my[order]
-    my_sorted = my[order]
-    b0 = float(best[-1])
-    q = np.asarray(mu_y, dtype=float)
-    idx = np.searchsorted(-my_sorted, -q, side="right") - 1
-    out = np.where(idx >= 0, best[np.clip(idx, 0, None)] / b0, 0.0)
-    return np.minimum(out, 1.0)
+    mu_x = float(-tyre_friction(surface, np.float64(lam_brake), np.float64(0.0))[0])
+    left = np.sqrt(np.maximum(surface.D ** 2 - np.asarray(mu_y, dtype=float) ** 2, 0.0))
+    return np.minimum(left / max(mu_x, 1e-12), 1.0)
 
 
-def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_min, g_mps2):
+def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_brake, g_mps2):
     """Backward braking pass: at station ``i`` the deceleration ``brake_mps2``
     [m/s^2] is scaled by :func:`rear_braking_share` of the lateral friction
     ``v^2 kappa / g`` the car needs there at the speed it must reach."""
-    mu_grid = np.linspace(0.0, surface.D, 121)
-    share = rear_braking_share(surface, lam_min, mu_grid)
     v = np.array(v_cap_mps, dtype=float)
     for i in range(len(v) - 2, -1, -1):
         b = brake_mps2
         if kappa_1pm[i] > 0:
-            b = brake_mps2 * float(np.interp(v[i + 1] ** 2 * kappa_1pm[i] / g_mps2, mu_grid, share, right=0.0))
+            b = brake_mps2 * float(rear_braking_share(surface, lam_brake, v[i + 1] ** 2 * kappa_1pm[i] / g_mps2))
         v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * b * ds_m))
     return v
 
@@ -102,7 +91,7 @@ class EnvelopeBound:
     def __init__(self, road: Road, manifold: Manifold, accel_mps2: float, brake_mps2: float,
                  v_max_mps: float, car_width_m: float, duration_s: float, k_max: int,
                  window_m: float = 20.0, width_share: float = 1.0, beta_max_rad: float = np.inf, ds_m: float = 1.0,
-                 dv_mps: float = 0.5, dt_s: float = 0.05, friction_ellipse: bool = False):
+                 dv_mps: float = 0.5, dt_s: float = 0.05, lam_brake: float | None = None):
         self.road, self.Ts, self.v_max = road, duration_s, v_max_mps
         L = road.length_m
         if road.closed:
@@ -125,9 +114,9 @@ class EnvelopeBound:
                          np.sqrt(a_lat * np.minimum(R_eff, 1e9)))
         v_cap = np.minimum(v_cap, v_max_mps)
         # Backward pass: braking limit ahead of slow corners.
-        if friction_ellipse:
+        if lam_brake is not None:
             v_env = _combined_braking_pass(v_cap, ds_m, brake_mps2, 1.0 / R_eff, manifold.surface,
-                                           manifold.vehicle.lam_min, manifold.vehicle.gravity_mps2)
+                                           lam_brake, manifold.vehicle.gravity_mps2)
         else:
             v_env = braking_pass(v_cap, ds_m, brake_mps2)
         self._s = s

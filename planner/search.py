@@ -413,7 +413,7 @@ class Planner:
                 road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
                 vehicle.width_m, timing.primitive_duration_s, timing.horizon_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
-                beta_max_rad=costs.envelope_beta_max_rad, friction_ellipse=True)
+                beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip())
         #: Tightest radius [m] of an inside road edge (inf on a straight road):
         #: a chord between two checked corner positions can cut into an inside
         #: edge by at most chord^2 / (8 R); floored at 1 m.
@@ -522,6 +522,17 @@ class Planner:
             if len(children) == 0:
                 return n_tried, None
         return n_tried, children
+
+    def _peak_braking_slip(self) -> float | None:
+        """The straight-line braking slip if it sits at the tyre's friction
+        peak inside the slip bounds (snow, tarmac): braking alone then uses
+        all the friction, and the envelope's braking before a corner keeps
+        only the friction circle's remainder (:func:`planner.heuristic.rear_braking_share`).
+        None where the slip bound limits braking (gravel): the plain braking
+        pass. (The circle on gravel too was measured: mixed_circuit then
+        ended in no_plan.)"""
+        lam = self.limits.lam_brake
+        return lam if lam > self.vehicle.lam_min + 1e-9 else None
 
     def required_clearance_m(self, batch: PrimitiveBatch) -> np.ndarray:
         """(C,) how far inside the edges [m] each child's corners must be at
