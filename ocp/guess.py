@@ -16,25 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from esm.limits import longitudinal_limits, traction_braking_passes
 from esm.model import dynamics
 from ocp.errors import OcpError
 from ocp.problem import LoadIndex, SpatialInput, SpatialState
-from ocp.transcription import NU, NX, NZ, Transcription
-
-
-def speed_profile(s_m: np.ndarray, kappa_1pm: np.ndarray, v0_mps: float, vehicle, surface,
-                  lat_acc_g: float) -> np.ndarray:
-    """Curvature-limited speed (m/s) at the increasing arc lengths ``s_m``,
-    starting at ``v0_mps``, with forward (traction) and backward (braking) passes."""
-    g = vehicle.gravity_mps2
-    with np.errstate(divide="ignore"):
-        v_lim = np.sqrt(lat_acc_g * g / np.maximum(np.abs(kappa_1pm), 1e-12))
-    v_lim = np.clip(v_lim, vehicle.v_min_mps, vehicle.v_max_mps)
-    lim = longitudinal_limits(vehicle, surface)
-    v = traction_braking_passes(s_m, v_lim, v0_mps, 0.8 * lim.accel_max_mps2, 0.8 * lim.brake_max_mps2,
-                                hold_start=True)
-    return np.clip(v, vehicle.v_min_mps, vehicle.v_max_mps)
+from ocp.transcription import NU, NX, NZ, Transcription, speed_profile  # noqa: F401 (re-exported)
 
 
 def _loads(tr: Transcription, xc: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -26,6 +26,8 @@ log = logging.getLogger(__name__)
 
 #: Fewest mesh intervals accepted.
 MIN_INTERVALS = 4
+#: Fewest intervals of the coarse mesh of a continuation (below it, no continuation).
+COARSE_MIN_INTERVALS = 20
 
 
 def check_problem(problem: OcpProblem) -> None:
@@ -79,8 +81,9 @@ def _extract(tr: Transcription, w: np.ndarray) -> tuple[MeshSolution, Any, float
     from planner.trajectory import Trajectory
 
     blocks = tr.unpack(w)
-    T, dt_k, J_rate, _ = (np.asarray(o, dtype=float).ravel() for o in tr.outputs(w))
-    x, u, z = blocks["x"], blocks["u"], blocks["z"]
+    T, dt_k, J_rate = (np.asarray(o, dtype=float).ravel() for o in tr.outputs(w)[:3])
+    x, u = blocks["x"], blocks["u"]
+    z = blocks["z"] if "z" in blocks else tr.loads(w)
     # Ipopt may leave a variable up to its bound-relaxation (1e-8) beyond a
     # bound; report inputs inside the car's bounds.
     u = np.clip(u, tr.unpack(tr.lbx)["u"], tr.unpack(tr.ubx)["u"])
@@ -102,6 +105,12 @@ def _extract(tr: Transcription, w: np.ndarray) -> tuple[MeshSolution, Any, float
 def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
     """Minimum time of ``problem`` by direct collocation and Ipopt.
 
+    Without a warm start and with ``options.continuation = c > 1``, the
+    problem is first solved on ``N // c`` intervals (same mesh rule, simple
+    guess) and the full mesh is warm-started from that solution (mesh
+    continuation; the result's ``coarse_*`` fields and times include it). If
+    the coarse solve fails, the full mesh starts from the simple guess.
+
     Args:
         problem: the problem description.
         warm_start: ``None`` (simple guess, see :mod:`ocp.guess`), a
@@ -110,22 +119,41 @@ def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
 
     Returns:
         :class:`OcpResult`; Ipopt failing is reported there
-        (``success = False``, ``status``, ``min_time_s = None``), not raised.
+        (``success = False``, ``status``, ``min_time_s = None``, ``advice``),
+        not raised.
 
     Raises:
         OcpError: the problem is ill-posed (:func:`check_problem`), or the
             warm start does not cover it.
     """
     check_problem(problem)
+    c = problem.options.continuation
+    n_coarse = problem.n_intervals // c if c > 1 else 0
+    if warm_start is not None or n_coarse < COARSE_MIN_INTERVALS:
+        return _solve_mesh(problem, warm_start)
+    coarse = _solve_mesh(problem.with_mesh(n_coarse), None)
+    log.info("mesh continuation: coarse mesh of %d intervals %s after %d iterations",
+             n_coarse, coarse.status, coarse.iterations)
+    fine = _solve_mesh(problem, coarse if coarse.success else None)
+    return dataclasses.replace(fine, build_time_s=fine.build_time_s + coarse.build_time_s,
+                               solve_time_s=fine.solve_time_s + coarse.solve_time_s,
+                               coarse_iterations=coarse.iterations, coarse_intervals=n_coarse)
+
+
+def _solve_mesh(problem: OcpProblem, warm_start: Any) -> OcpResult:
+    """One transcription and Ipopt run of ``problem`` (see :func:`solve`)."""
     t0 = time.perf_counter()
     tr = transcribe(problem)
-    solver = ca.nlpsol("ocp", "ipopt", tr.nlp, _ipopt_options(problem))
+    opts = _ipopt_options(problem)
+    if warm_start is not None:
+        opts["ipopt"]["mu_init"] = problem.ipopt.warm_mu_init
+    solver = ca.nlpsol("ocp", "ipopt", tr.nlp, {**opts, **tr.derivatives})
     if isinstance(warm_start, OcpResult):
         warm_start = warm_start.trajectory
     w0 = simple_guess(tr) if warm_start is None else trajectory_guess(tr, warm_start)
     build_time = time.perf_counter() - t0
     log.info("OCP '%s': %d intervals, %d variables, %d constraints; built in %.2f s; Ipopt running",
-             problem.road.name, tr.N, tr.nlp["x"].numel(), tr.nlp["g"].numel(), build_time)
+             problem.road.name, tr.N, tr.n_variables, tr.n_constraints, build_time)
     t1 = time.perf_counter()
     try:
         sol = solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
@@ -140,13 +168,17 @@ def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
     mesh, traj, T, J_rate = _extract(tr, w)
     resolved = problem.to_dict()
     resolved["mesh_s_m"] = tr.s_nodes.tolist()
-    resolved["ipopt_resolved"] = _ipopt_options(problem)
+    resolved["ipopt_resolved"] = opts
     result = OcpResult(status=status, success=success, iterations=int(stats.get("iter_count", 0)),
                        solve_time_s=solve_time, build_time_s=build_time,
                        min_time_s=T if success else None, last_iterate_time_s=T, rate_penalty_s=J_rate,
                        trajectory=traj, mesh=mesh, problem=resolved, w_opt=w)
-    log.info("OCP '%s': %s after %d iterations in %.2f s; time %.4f s",
-             problem.road.name, status, result.iterations, solve_time, T)
+    if success:
+        log.info("OCP '%s': %s after %d iterations in %.2f s; time %.4f s",
+                 problem.road.name, status, result.iterations, solve_time, T)
+    else:
+        log.warning("OCP '%s': Ipopt ended with %s after %d iterations (no optimum); try: %s",
+                    problem.road.name, status, result.iterations, result.advice)
     return result
 
 

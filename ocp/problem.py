@@ -107,14 +107,22 @@ class IpoptOptions:
 
     max_iter: int = field(int, required=False, default=3000, low=1, doc="iteration limit")
     tol: float = field(float, required=False, default=1e-8, positive=True, doc="convergence tolerance")
-    mu_strategy: str = field(str, required=False, default="adaptive", choices=("adaptive", "monotone"),
+    mu_strategy: str = field(str, required=False, default="monotone", choices=("adaptive", "monotone"),
                              doc="barrier parameter update")
+    mu_init: float = field(float, required=False, default=0.01, positive=True,
+                           doc="initial barrier parameter")
+    mu_linear_decrease_factor: float = field(float, required=False, default=0.1, positive=True, high=0.999,
+                                             doc="factor of the monotone barrier decrease")
+    warm_mu_init: float = field(float, required=False, default=1e-3, positive=True,
+                                doc="initial barrier parameter of a warm-started solve (not an Ipopt option)")
     linear_solver: str = field(str, required=False, default="mumps", doc="sparse linear solver")
     print_level: int = field(int, required=False, default=0, low=0, high=12, doc="Ipopt output level")
 
     def as_ipopt(self) -> dict[str, Any]:
         """Options dict for ``casadi.nlpsol(..., {'ipopt': ...})``."""
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        out.pop("warm_mu_init")
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,6 +150,20 @@ class OcpOptions:
                                       doc="bound on abs(xi + beta) (the s-domain needs < pi/2)")
     guess_lat_acc_g: float = field(float, "g", required=False, default=0.55, positive=True,
                                    doc="lateral acceleration of the guess speed profile v <= sqrt(a g / |kappa|)")
+    loads: str = field(str, required=False, default="algebraic", choices=("algebraic", "closed_form"),
+                       doc="axle loads at the collocation points: the exact closed-form load transfer, or "
+                           "algebraic variables tied by its implicit residual (both exact)")
+    mesh: str = field(str, required=False, default="time", choices=("time", "uniform"),
+                      doc="mesh rule: intervals of equal guessed travel time ('time'), or of equal length")
+    mesh_dt_s: float = field(float, "s", required=False, default=0.25, positive=True,
+                             doc="guessed travel time per interval of the 'time' mesh (sets the default N)")
+    mesh_ds_min_m: float = field(float, "m", required=False, default=0.5, positive=True,
+                                 doc="shortest interval of the 'time' mesh")
+    mesh_ds_max_m: float = field(float, "m", required=False, default=8.0, positive=True,
+                                 doc="longest interval of the 'time' mesh; the interval of the 'uniform' mesh")
+    continuation: int = field(int, required=False, default=1, low=1,
+                              doc="mesh continuation: first solve N // continuation intervals and "
+                                  "warm-start from them (1: off)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,7 +205,9 @@ class OcpProblem:
         start: start state in road coordinates.
         s_end_m: arc length to reach, m (for a closed road at most one lap
             beyond ``start.s_m``).
-        n_intervals: mesh size N (intervals in s).
+        n_intervals: mesh size N (intervals in s, distributed by the mesh
+            rule of ``options``; :func:`scenario_problem` picks it from that
+            rule unless given).
         weights: cost weights.
         options: transcription options.
         ipopt: Ipopt options.
@@ -230,6 +254,15 @@ def default_mesh_size(length_m: float, ds_m: float = 1.0) -> int:
     return max(10, int(math.ceil(length_m / ds_m)))
 
 
+def accurate_mesh_size(problem: "OcpProblem") -> int:
+    """Mesh size the mesh rule of ``problem.options`` asks for
+    (:func:`ocp.transcription.mesh_density`; at least 10): with the default
+    ``mesh: time`` rule, one interval per ``mesh_dt_s`` of guessed travel time."""
+    from ocp.transcription import default_intervals
+
+    return default_intervals(problem)
+
+
 def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals: int | None = None,
                      vehicle: str | Path | Vehicle = "reference_car",
                      surface: str | Path | Surface = "gravel",
@@ -257,9 +290,11 @@ def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     surf = surface if isinstance(surface, Surface) else load_surface(surface)
     settings = settings or OcpSettings()
-    return OcpProblem(
+    problem = OcpProblem(
         vehicle=veh, surface=surf, road=road,
         start=StartState(s_m=s0, v_mps=float(v0_mps)),
-        s_end_m=s_end,
-        n_intervals=int(n_intervals) if n_intervals is not None else default_mesh_size(s_end - s0),
+        s_end_m=s_end, n_intervals=int(n_intervals) if n_intervals is not None else 10,
         weights=settings.weights, options=settings.options, ipopt=settings.ipopt)
+    if n_intervals is None:
+        problem = problem.with_mesh(accurate_mesh_size(problem))
+    return problem

@@ -71,6 +71,38 @@ class MeshSolution:
         return buf.getvalue()
 
 
+#: What to try after each Ipopt status that is not a success (by status;
+#: :func:`failure_advice` falls back to the general advice).
+_ADVICE = {
+    "Maximum_Iterations_Exceeded":
+        "raise the iteration limit (settings file: ipopt: {max_iter: ...}), or solve a coarser mesh "
+        "(--N) first and warm-start from it",
+    "Maximum_CpuTime_Exceeded": "allow more time, or solve a coarser mesh (--N) first",
+    "Infeasible_Problem_Detected":
+        "the start may be infeasible for the road ahead (too fast into the first corner, or too close "
+        "to an edge): try a lower --v0 or a start on the centreline; check the track widths",
+    "Restoration_Failed":
+        "Ipopt lost feasibility: try another mesh size (--N), a lower --v0, or a warm start from a "
+        "coarser solve",
+    "Error_In_Step_Computation":
+        "the linear systems became singular: try another mesh size (--N) or mesh rule (options: mesh)",
+    "Search_Direction_Becomes_Too_Small":
+        "Ipopt stalled near a solution: the last iterate may be usable (last_iterate_time_s); try "
+        "a looser tolerance (ipopt: {tol: 1e-6}) or another mesh size (--N)",
+    "Invalid_Number_Detected":
+        "a model evaluation gave NaN/inf (speed near zero or course angle near 90 deg): try a lower "
+        "--v0, another mesh size (--N), or a smaller options: max_abs_course_rad",
+}
+_GENERAL_ADVICE = "try another mesh size (--N), a lower --v0, or a warm start from a coarser solve"
+
+
+def failure_advice(status: str) -> str:
+    """What a user can try after Ipopt ended with ``status`` (empty on success)."""
+    if status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        return ""
+    return _ADVICE.get(status, _GENERAL_ADVICE)
+
+
 @dataclasses.dataclass(frozen=True)
 class OcpResult:
     """Outcome of :func:`ocp.optimize.solve`.
@@ -91,6 +123,10 @@ class OcpResult:
         mesh: :class:`MeshSolution`.
         problem: the resolved problem (``OcpProblem.to_dict()`` plus the mesh nodes).
         w_opt: the scaled decision vector of the last iterate (for warm starts).
+        coarse_iterations: Ipopt iterations of the coarse solve of a mesh
+            continuation (0 without one); ``build_time_s`` and
+            ``solve_time_s`` include that solve.
+        coarse_intervals: mesh size of that coarse solve (0 without one).
     """
 
     status: str
@@ -105,6 +141,13 @@ class OcpResult:
     mesh: MeshSolution
     problem: dict
     w_opt: np.ndarray = dataclasses.field(repr=False, default=None)
+    coarse_iterations: int = 0
+    coarse_intervals: int = 0
+
+    @property
+    def advice(self) -> str:
+        """What to try when the solve failed (:func:`failure_advice`; empty on success)."""
+        return failure_advice(self.status) if not self.success else ""
 
     @property
     def max_abs_beta_rad(self) -> float:
@@ -125,6 +168,9 @@ class OcpResult:
             "iterations": self.iterations,
             "solve_time_s": self.solve_time_s,
             "build_time_s": self.build_time_s,
+            "coarse_intervals": self.coarse_intervals,
+            "coarse_iterations": self.coarse_iterations,
+            "advice": self.advice,
             "max_abs_beta_rad": self.max_abs_beta_rad,
             "drift_time_share": traj.drift_time_share(0.4),
             "max_v_mps": float(np.max(self.mesh.v_mps)),

@@ -2,11 +2,12 @@
 
 Independent variable: the arc length ``s`` of the road. States (see
 :class:`ocp.problem.SpatialState`) ``n, xi, v, beta, r``; inputs
-``delta, lam`` held constant over each mesh interval; the axle loads
-``Fzf, Fzr`` are algebraic variables at every collocation point, tied to the
-forces by the exact implicit load transfer (:func:`esm.model.load_residual`)
-and fed to :func:`esm.model.dynamics` (``loads=``). With
-``dt/ds = (1 - n kappa) / (v cos(xi + beta))``:
+``delta, lam`` held constant over each mesh interval. The axle loads
+``Fzf, Fzr`` at every collocation point are either algebraic variables tied
+to the forces by the implicit load transfer (:func:`esm.model.load_residual`,
+option ``loads: algebraic``) or the closed-form exact solution of that same
+transfer (:func:`esm.model.exact_loads`, ``loads: closed_form``); both are
+exact. With ``dt/ds = (1 - n kappa) / (v cos(xi + beta))``:
 
     dn/ds    = v sin(xi + beta) dt/ds
     dxi/ds   = r dt/ds - kappa(s)
@@ -27,8 +28,28 @@ half-length).
 Curvature and widths enter at the collocation points only, whose ``s`` are
 fixed by the mesh, so they are numbers evaluated from the road (exactly,
 or from CasADi linear interpolants of ``road.sample``; option ``road_eval``).
-Mesh nodes are moved onto curvature discontinuities (option
-``snap_to_breaks``) so that no interval straddles a straight-to-arc joint.
+
+Mesh (:func:`build_mesh`): by default the nodes split the *guessed travel
+time* into equal parts (option ``mesh: time``): the local interval length is
+``v_guess(s) * mesh_dt_s``, clipped to ``[mesh_ds_min_m, mesh_ds_max_m]``,
+with ``v_guess`` the curvature-limited speed profile of the initial guess,
+so the intervals are short in tight corners and braking zones and long on
+straights. :func:`mesh_density` is that rule; its integral over the
+manoeuvre is the default mesh size. ``mesh: uniform`` gives equal lengths.
+Nodes are then moved onto curvature discontinuities (``snap_to_breaks``) so
+that no interval straddles a straight-to-arc joint.
+
+Assembly: every interval contributes the same small set of constraints and
+one term of the time, as a function of its own variables only (its start
+and end node states, collocation states, inputs and loads). That function,
+its Jacobian, its gradient and the Hessian of its Lagrangian are built once,
+in CasADi SX, for one interval; the NLP evaluates them mapped over all
+intervals and scatters the values into the global sparse Jacobian and
+Hessian with constant index maps. No symbolic derivative of the whole NLP
+is ever formed (the cost of ``expand`` on an MX graph), and the runtime
+evaluation is SX code (no MX virtual-machine overhead per point). The
+input-rate penalty couples neighbouring intervals; it is quadratic, so its
+Hessian is a constant matrix.
 
 Scaling: every decision variable is divided by a typical magnitude (lateral
 offsets by the half-width, speeds by 10 m/s, loads by half the weight, ...),
@@ -43,6 +64,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from esm.limits import longitudinal_limits, traction_braking_passes
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
 from ocp.problem import LoadIndex, OcpOptions, OcpProblem, SpatialInput, SpatialState
@@ -57,6 +79,8 @@ NZ = len(LoadIndex)
 #: Share of an interval by which the right-end collocation point is moved
 #: inside the interval when the road is evaluated there (left limit at a break).
 _INSIDE = 1e-7
+#: Footprint corners per collocation point.
+NCORNER = 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,24 +123,16 @@ def collocation(scheme: str, degree: int) -> Collocation:
     return Collocation(tau, C, D, B)
 
 
-def point_function(problem: OcpProblem) -> ca.Function:
-    """CasADi function of one collocation point:
-    ``(x[NX], u[NU], z[NZ], kappa) -> (dx_ds[NX], dt_ds, load_res[NZ], corners[4], course)``.
-
-    ``load_res`` are the residuals of the load transfer in N; ``course`` is
-    ``xi + beta`` in rad; ``dt_ds`` in s/m.
-    """
+def _point_expressions(problem: OcpProblem, x, u, z, kappa) -> dict:
+    """Expressions of one collocation point (SX): ``dx_ds`` (list, NX),
+    ``dt_ds`` (s/m), ``load_res`` (list, NZ, N; only with algebraic loads
+    ``z``), ``corners`` (list, 4, m), ``course`` (rad), ``loads`` (list, NZ, N)."""
     veh, surf = problem.vehicle, problem.surface
-    x = ca.SX.sym("x", NX)
-    u = ca.SX.sym("u", NU)
-    z = ca.SX.sym("z", NZ)
-    kappa = ca.SX.sym("kappa")
     S, U, Z = SpatialState, SpatialInput, LoadIndex
     n, xi, v, beta, r = x[S.N], x[S.XI], x[S.V], x[S.BETA], x[S.R]
     delta, lam = u[U.DELTA], u[U.LAM]
-    loads = (z[Z.FZF], z[Z.FZR])
+    loads = (z[Z.FZF], z[Z.FZR]) if z is not None else None
     dyn = dynamics(veh, surf, v, beta, r, delta, lam, loads=loads)
-    res_f, res_r = load_residual(veh, surf, v, beta, r, delta, lam, *loads)
     course = xi + beta
     dt_ds = (1.0 - n * kappa) / (v * ca.cos(course))
     dx = [None] * NX
@@ -125,11 +141,30 @@ def point_function(problem: OcpProblem) -> ca.Function:
     dx[S.V] = dyn.v_dot * dt_ds
     dx[S.BETA] = dyn.beta_dot * dt_ds
     dx[S.R] = dyn.r_dot * dt_ds
-    res = [None] * NZ
-    res[Z.FZF], res[Z.FZR] = res_f, res_r
-    corners = corner_offsets(n, xi, kappa, veh.length_m, veh.width_m, ops=ca)
+    out = {"dx_ds": dx, "dt_ds": dt_ds, "course": course,
+           "corners": list(corner_offsets(n, xi, kappa, veh.length_m, veh.width_m, ops=ca))}
+    fz = [None] * NZ
+    fz[Z.FZF], fz[Z.FZR] = dyn.Fzf, dyn.Fzr
+    out["loads"] = fz
+    if z is not None:
+        res = [None] * NZ
+        res[Z.FZF], res[Z.FZR] = load_residual(veh, surf, v, beta, r, delta, lam, *loads)
+        out["load_res"] = res
+    return out
+
+
+def point_function(problem: OcpProblem) -> ca.Function:
+    """CasADi function of one collocation point with the loads as unknowns:
+    ``(x[NX], u[NU], z[NZ], kappa) -> (dx_ds[NX], dt_ds, load_res[NZ], corners[4], course)``.
+
+    ``load_res`` are the residuals of the load transfer in N; ``course`` is
+    ``xi + beta`` in rad; ``dt_ds`` in s/m.
+    """
+    x, u, z, kappa = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("z", NZ), ca.SX.sym("kappa")
+    e = _point_expressions(problem, x, u, z, kappa)
     return ca.Function("spatial_point", [x, u, z, kappa],
-                       [ca.vertcat(*dx), dt_ds, ca.vertcat(*res), ca.vertcat(*corners), course],
+                       [ca.vertcat(*e["dx_ds"]), e["dt_ds"], ca.vertcat(*e["load_res"]),
+                        ca.vertcat(*e["corners"]), e["course"]],
                        ["x", "u", "z", "kappa"], ["dx_ds", "dt_ds", "load_res", "corners", "course"])
 
 
@@ -219,23 +254,125 @@ def curvature_breaks(road: RoadOnMesh, s0: float, s1: float, ds_m: float, tol_1p
     return out
 
 
+def speed_profile(s_m: np.ndarray, kappa_1pm: np.ndarray, v0_mps: float, vehicle, surface,
+                  lat_acc_g: float) -> np.ndarray:
+    """Curvature-limited speed (m/s) at the increasing arc lengths ``s_m``,
+    starting at ``v0_mps``, with forward (traction) and backward (braking) passes."""
+    g = vehicle.gravity_mps2
+    with np.errstate(divide="ignore"):
+        v_lim = np.sqrt(lat_acc_g * g / np.maximum(np.abs(kappa_1pm), 1e-12))
+    v_lim = np.clip(v_lim, vehicle.v_min_mps, vehicle.v_max_mps)
+    lim = longitudinal_limits(vehicle, surface)
+    v = traction_braking_passes(s_m, v_lim, v0_mps, 0.8 * lim.accel_max_mps2, 0.8 * lim.brake_max_mps2,
+                                hold_start=True)
+    return np.clip(v, vehicle.v_min_mps, vehicle.v_max_mps)
+
+
+def curvature_breaks(road: RoadOnMesh, s0: float, s1: float, ds_m: float, tol_1pm: float) -> list[tuple[float, float]]:
+    """Discontinuities of the curvature in ``(s0, s1)``: ``[(s_m, jump_1pm)]``.
+
+    A jump between two samples ``ds_m`` apart counts when it exceeds
+    ``tol_1pm`` and four times the jumps either side (a step, not a steep
+    but smooth change); its position is refined by bisection to 1e-9 m.
+    """
+    n = max(3, int(math.ceil((s1 - s0) / ds_m)) + 1)
+    s = np.linspace(s0, s1, n)
+    k = road.kappa(s)
+    dk = np.abs(np.diff(k))
+    out = []
+    for i in np.nonzero(dk > tol_1pm)[0]:
+        left = dk[i - 1] if i > 0 else 0.0
+        right = dk[i + 1] if i + 1 < len(dk) else 0.0
+        if dk[i] <= 4.0 * max(left, right):
+            continue
+        a, b = s[i], s[i + 1]
+        ka = k[i]
+        for _ in range(60):
+            if b - a < 1e-9:
+                break
+            m = 0.5 * (a + b)
+            if abs(road.kappa(np.array([m]))[0] - ka) < 0.5 * dk[i]:
+                a = m
+            else:
+                b = m
+        out.append((0.5 * (a + b), float(dk[i])))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshDensity:
+    """Target interval length along the manoeuvre.
+
+    Attributes:
+        s_m: stations, m (increasing, from the start to the end).
+        ds_m: target interval length at each station, m.
+        cumulative: running integral of ``1 / ds_m`` (intervals so far), -.
+    """
+
+    s_m: np.ndarray
+    ds_m: np.ndarray
+    cumulative: np.ndarray
+
+    @property
+    def intervals(self) -> float:
+        """Number of intervals the density asks for over the whole manoeuvre."""
+        return float(self.cumulative[-1])
+
+    def nodes(self, n_intervals: int) -> np.ndarray:
+        """``n_intervals + 1`` nodes, m, splitting the density into equal parts."""
+        q = np.linspace(0.0, self.cumulative[-1], int(n_intervals) + 1)
+        s = np.interp(q, self.cumulative, self.s_m)
+        s[0], s[-1] = self.s_m[0], self.s_m[-1]
+        return s
+
+
+def mesh_density(problem: OcpProblem, road: RoadOnMesh | None = None) -> MeshDensity:
+    """The mesh rule of ``problem.options`` (module doc) on its manoeuvre.
+
+    ``mesh: time``: ``ds(s) = clip(v_guess(s) mesh_dt_s, mesh_ds_min_m,
+    mesh_ds_max_m)``; ``mesh: uniform``: ``ds = mesh_ds_max_m`` everywhere.
+    """
+    opts = problem.options
+    road = road or RoadOnMesh(problem.road, opts)
+    s0, s1 = problem.start.s_m, problem.s_end_m
+    count = max(50, int(math.ceil((s1 - s0) / min(opts.road_sample_ds_m, 0.5))) + 1)
+    s = np.linspace(s0, s1, count)
+    if opts.mesh == "uniform":
+        ds = np.full(count, opts.mesh_ds_max_m)
+    else:
+        v = speed_profile(s, road.kappa(s), problem.start.v_mps, problem.vehicle, problem.surface,
+                          opts.guess_lat_acc_g)
+        ds = np.clip(v * opts.mesh_dt_s, opts.mesh_ds_min_m, opts.mesh_ds_max_m)
+    rho = 1.0 / ds
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(s))])
+    return MeshDensity(s_m=s, ds_m=ds, cumulative=cum)
+
+
+def default_intervals(problem: OcpProblem) -> int:
+    """Mesh size the mesh rule of ``problem.options`` asks for (at least 10)."""
+    return max(10, int(math.ceil(mesh_density(problem).intervals - 1e-9)))
+
+
 def build_mesh(problem: OcpProblem, road: RoadOnMesh) -> np.ndarray:
-    """Mesh nodes in s (N+1,), m: uniform, with nodes moved onto curvature
+    """Mesh nodes in s (N+1,), m: ``N = problem.n_intervals`` intervals
+    distributed by :func:`mesh_density`, with nodes moved onto curvature
     breaks when ``options.snap_to_breaks`` (each moved node keeps both its
-    intervals at least half the uniform spacing long)."""
+    intervals at least half their unmoved length)."""
     N = problem.n_intervals
     s0, s1 = problem.start.s_m, problem.s_end_m
-    nodes = np.linspace(s0, s1, N + 1)
+    nodes = mesh_density(problem, road).nodes(N)
     if not problem.options.snap_to_breaks:
         return nodes
-    h = (s1 - s0) / N
+    h_min = float(np.min(np.diff(nodes)))
     moved = np.zeros(N + 1, dtype=bool)
-    breaks = curvature_breaks(road, s0, s1, min(problem.options.road_sample_ds_m, h / 2), problem.options.break_tol_1pm)
+    breaks = curvature_breaks(road, s0, s1, min(problem.options.road_sample_ds_m, h_min / 2),
+                              problem.options.break_tol_1pm)
     for s_b, _ in sorted(breaks, key=lambda b: -b[1]):
         j = int(np.argmin(np.abs(nodes - s_b)))
         if j == 0 or j == N or moved[j]:
             continue
-        if s_b - nodes[j - 1] >= 0.5 * h and nodes[j + 1] - s_b >= 0.5 * h:
+        if s_b - nodes[j - 1] >= 0.5 * (nodes[j] - nodes[j - 1]) and \
+                nodes[j + 1] - s_b >= 0.5 * (nodes[j + 1] - nodes[j]):
             nodes[j] = s_b
             moved[j] = True
     log.debug("mesh: %d intervals, %d nodes moved onto curvature breaks", N, int(moved.sum()))
@@ -247,8 +384,10 @@ class Transcription:
     """The NLP of one problem: CasADi solver inputs and the variable layout.
 
     Decision vector ``w`` (scaled) = node states (NX, N+1) | collocation
-    states (NX, N*d) | inputs (NU, N) | loads (NZ, N*d), each block stored
-    column by column. Use :meth:`pack` / :meth:`unpack` rather than indices.
+    states (NX, N*d) | inputs (NU, N) [| loads (NZ, N*d) with algebraic
+    loads], each block stored column by column. Use :meth:`pack` /
+    :meth:`unpack` rather than indices. Constraints are stored interval by
+    interval (``ng_interval`` each).
     """
 
     problem: OcpProblem
@@ -262,12 +401,14 @@ class Transcription:
     x_scale: np.ndarray          # (NX,)
     u_scale: np.ndarray          # (NU,)
     z_scale: np.ndarray          # (NZ,)
+    algebraic_loads: bool
     nlp: dict
+    derivatives: dict            # nlpsol options 'grad_f', 'jac_g', 'hess_lag' (Functions)
     lbx: np.ndarray
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
-    outputs: ca.Function          # w -> (T_s, dt_k, J_rate, dt_ds_coll)
+    outputs: ca.Function          # w -> (T_s, dt_k_s, J_rate_s, dt_ds_spm, loads_N)
 
     @property
     def N(self) -> int:
@@ -277,38 +418,184 @@ class Transcription:
     def d(self) -> int:
         return len(self.coll.tau)
 
+    @property
+    def n_variables(self) -> int:
+        return int(self.lbx.size)
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.lbg.size)
+
     def _sizes(self) -> list[tuple[str, int, int]]:
         N, d = self.N, self.d
-        return [("x", NX, N + 1), ("xc", NX, N * d), ("u", NU, N), ("z", NZ, N * d)]
+        sizes = [("x", NX, N + 1), ("xc", NX, N * d), ("u", NU, N)]
+        if self.algebraic_loads:
+            sizes.append(("z", NZ, N * d))
+        return sizes
 
-    def pack(self, x: np.ndarray, xc: np.ndarray, u: np.ndarray, z: np.ndarray) -> np.ndarray:
+    def pack(self, x: np.ndarray, xc: np.ndarray, u: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """Scaled decision vector from physical blocks
-        ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``, ``z (N, d, NZ)``."""
+        ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``, ``z (N, d, NZ)``
+        (``z`` ignored unless the loads are algebraic variables)."""
         N, d = self.N, self.d
         parts = [(np.asarray(x).reshape(N + 1, NX) / self.x_scale),
                  (np.asarray(xc).reshape(N * d, NX) / self.x_scale),
-                 (np.asarray(u).reshape(N, NU) / self.u_scale),
-                 (np.asarray(z).reshape(N * d, NZ) / self.z_scale)]
+                 (np.asarray(u).reshape(N, NU) / self.u_scale)]
+        if self.algebraic_loads:
+            parts.append(np.asarray(z).reshape(N * d, NZ) / self.z_scale)
         return np.concatenate([p.ravel() for p in parts])
 
     def unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
-        """Physical blocks ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``, ``z (N, d, NZ)``."""
+        """Physical blocks ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``
+        and, with algebraic loads, ``z (N, d, NZ)``."""
         w = np.asarray(w, dtype=float).ravel()
         out, i = {}, 0
         scales = {"x": self.x_scale, "xc": self.x_scale, "u": self.u_scale, "z": self.z_scale}
         for name, rows, cols in self._sizes():
-            block = w[i:i + rows * cols].reshape(cols, rows) * scales[name]
+            out[name] = w[i:i + rows * cols].reshape(cols, rows) * scales[name]
             i += rows * cols
-            out[name] = block
         out["xc"] = out["xc"].reshape(self.N, self.d, NX)
-        out["z"] = out["z"].reshape(self.N, self.d, NZ)
+        if "z" in out:
+            out["z"] = out["z"].reshape(self.N, self.d, NZ)
         return out
+
+    def loads(self, w: np.ndarray) -> np.ndarray:
+        """Axle loads at the collocation points (N, d, NZ), N."""
+        fz = np.asarray(self.outputs(w)[4], dtype=float)          # (NZ, N*d)
+        return fz.T.reshape(self.N, self.d, NZ)
+
+
+def _variable_index(N: int, d: int, algebraic: bool) -> tuple[np.ndarray, int]:
+    """Global positions (nv, N) of each interval's local variables
+    ``[x_k, xc_k1..xc_kd, u_k, (z_k1..z_kd), x_k+1]`` and the total size."""
+    off_xc = NX * (N + 1)
+    off_u = off_xc + NX * N * d
+    off_z = off_u + NU * N
+    nw = off_z + (NZ * N * d if algebraic else 0)
+    k = np.arange(N)
+    rows = [k[None, :] * NX + np.arange(NX)[:, None]]
+    for j in range(d):
+        rows.append(off_xc + (k[None, :] * d + j) * NX + np.arange(NX)[:, None])
+    rows.append(off_u + k[None, :] * NU + np.arange(NU)[:, None])
+    if algebraic:
+        for j in range(d):
+            rows.append(off_z + (k[None, :] * d + j) * NZ + np.arange(NZ)[:, None])
+    rows.append((k[None, :] + 1) * NX + np.arange(NX)[:, None])
+    return np.vstack(rows), nw
+
+
+def _interval_functions(problem: OcpProblem, coll: Collocation, x_scale: np.ndarray, u_scale: np.ndarray,
+                        z_scale: np.ndarray, algebraic: bool) -> dict[str, ca.Function]:
+    """SX functions of one interval of local (scaled) variables ``v`` and
+    parameters ``p = [kappa_1..kappa_d, h_m]``: constraints and time
+    (``interval``), their derivatives (``jac``, ``grad``, ``hess``: the upper
+    triangle of the Hessian of ``sigma dt + lam' g``), and the outputs of the
+    solution (``aux``: ``dt_ds`` and loads at the points)."""
+    d = len(coll.tau)
+    nv = 2 * NX + d * NX + NU + (d * NZ if algebraic else 0)
+    v = ca.SX.sym("v", nv)
+    p = ca.SX.sym("p", d + 1)
+    h = p[d]
+    xs, us, zs = ca.DM(x_scale), ca.DM(u_scale), ca.DM(z_scale)
+    i = 0
+
+    def take(size: int, scale: ca.DM) -> ca.SX:
+        nonlocal i
+        block = v[i:i + size] * scale
+        i += size
+        return block
+
+    xa = take(NX, xs)
+    xc = [take(NX, xs) for _ in range(d)]
+    u = take(NU, us)
+    z = [take(NZ, zs) for _ in range(d)] if algebraic else [None] * d
+    xb = take(NX, xs)
+    mg = problem.vehicle.mass_kg * problem.vehicle.gravity_mps2
+    pts = [_point_expressions(problem, xc[j], u, z[j], p[j]) for j in range(d)]
+    g_coll, g_res, g_corner, g_course = [], [], [], []
+    for j in range(d):
+        slope = coll.C[0, j] * xa
+        for r in range(1, d + 1):
+            slope = slope + coll.C[r, j] * xc[r - 1]
+        g_coll.append((slope - h * ca.vertcat(*pts[j]["dx_ds"])) / xs)
+        if algebraic:
+            g_res.append(ca.vertcat(*pts[j]["load_res"]) / mg)
+        g_corner.append(ca.vertcat(*pts[j]["corners"]))
+        g_course.append(pts[j]["course"])
+    x_end = coll.D[0] * xa
+    for r in range(1, d + 1):
+        x_end = x_end + coll.D[r] * xc[r - 1]
+    g = ca.vertcat(*g_coll, (xb - x_end) / xs, *g_res, *g_corner, *g_course)
+    dt_ds = ca.vertcat(*[pt["dt_ds"] for pt in pts])
+    dt = h * ca.dot(ca.DM(coll.B), dt_ds)
+    sigma = ca.SX.sym("sigma")
+    lam = ca.SX.sym("lam", g.numel())
+    hess = ca.triu(ca.hessian(sigma * dt + ca.dot(lam, g), v)[0])
+    jac = ca.jacobian(g, v)
+    loads = ca.vertcat(*[ca.vertcat(*pt["loads"]) for pt in pts])
+    return {
+        "interval": ca.Function("ocp_interval", [v, p], [g, dt]),
+        "jac": ca.Function("ocp_interval_jac", [v, p], [ca.vertcat(*jac.nonzeros())]),
+        "jac_sp": jac.sparsity(),
+        "grad": ca.Function("ocp_interval_grad", [v, p], [ca.gradient(dt, v)]),
+        "hess": ca.Function("ocp_interval_hess", [v, p, sigma, lam], [ca.vertcat(*hess.nonzeros())]),
+        "hess_sp": hess.sparsity(),
+        "aux": ca.Function("ocp_interval_aux", [v, p], [dt_ds, loads]),
+    }
+
+
+def _ccs(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray, np.ndarray]:
+    """Sparsity of the union of the triplets, and the position in its
+    nonzeros of every triplet (duplicates share one). Returns
+    ``(sparsity, position, n_nonzeros)``."""
+    key = cols.astype(np.int64) * n_rows + rows.astype(np.int64)
+    uniq, pos = np.unique(key, return_inverse=True)
+    u_cols = uniq // n_rows
+    u_rows = uniq % n_rows
+    colind = np.concatenate([[0], np.cumsum(np.bincount(u_cols, minlength=n_cols))])
+    sp = ca.Sparsity(int(n_rows), int(n_cols), colind.astype(int).tolist(), u_rows.astype(int).tolist())
+    return sp, pos, len(uniq)
+
+
+def _scatter(pos: np.ndarray, n_out: int) -> ca.DM:
+    """Sparse 0/1 matrix (n_out, len(pos)) adding input ``i`` into output ``pos[i]``."""
+    n_in = len(pos)
+    return ca.DM(ca.Sparsity(int(n_out), int(n_in), list(range(n_in + 1)), pos.astype(int).tolist()),
+                 np.ones(n_in))
+
+
+def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray, u_index: np.ndarray,
+                  nw: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The constant Hessian of the input-rate penalty ``J_rate = 1/2 w' H w``
+    (``w`` scaled, ``u_index`` the positions (NU, N) of the inputs in it), as
+    triplets ``(rows, cols, values)`` of the full symmetric (nw, nw) matrix
+    (duplicates add); ``None`` without a penalty."""
+    veh, wts = problem.vehicle, problem.weights
+    N = len(h)
+    if not wts.rate_penalty or N < 2:
+        return None
+    h_mid = 0.5 * (h[1:] + h[:-1])
+    ranges = {SpatialInput.DELTA: 2.0 * veh.delta_max_rad, SpatialInput.LAM: veh.lam_max - veh.lam_min}
+    weights = {SpatialInput.DELTA: wts.rate_delta_s, SpatialInput.LAM: wts.rate_lam_s}
+    rows, cols, vals = [], [], []
+    for inp in SpatialInput:
+        if weights[inp] <= 0:
+            continue
+        # J = sum_k c_k (w_b - w_a)^2 with w the scaled input
+        c = weights[inp] * (u_scale[inp] / ranges[inp]) ** 2 / h_mid
+        a, b = u_index[inp, :-1], u_index[inp, 1:]
+        for r_, c_, v_ in ((a, a, 2 * c), (b, b, 2 * c), (a, b, -2 * c), (b, a, -2 * c)):
+            rows.append(r_); cols.append(c_); vals.append(v_)
+    if not rows:
+        return None
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
 def transcribe(problem: OcpProblem) -> Transcription:
-    """Build the collocation NLP of ``problem``."""
+    """Build the collocation NLP of ``problem`` (module doc: assembly)."""
     veh = problem.vehicle
     opts = problem.options
+    algebraic = opts.loads == "algebraic"
     road = RoadOnMesh(problem.road, opts)
     coll = collocation(opts.scheme, opts.degree)
     N, d = problem.n_intervals, opts.degree
@@ -331,70 +618,94 @@ def transcribe(problem: OcpProblem) -> Transcription:
     u_scale[U.DELTA], u_scale[U.LAM] = veh.delta_max_rad, 1.0
     z_scale = np.full(NZ, 0.5 * mg)
 
-    F = point_function(problem)
-    nw = NX * (N + 1) + NX * N * d + NU * N + NZ * N * d
+    fn = _interval_functions(problem, coll, x_scale, u_scale, z_scale, algebraic)
+    idx, nw = _variable_index(N, d, algebraic)          # (nv, N)
+    nv = idx.shape[0]
+    ng = fn["interval"].size1_out(0)
+    P = ca.DM(np.vstack([kappa_c.T, h[None, :]]))        # (d+1, N)
+
     w = ca.MX.sym("w", nw)
-    i = 0
+    p_sym = ca.MX.sym("p", 0)
+    V = ca.reshape(w[idx.T.ravel().tolist()], nv, N)
+    G, DT = fn["interval"].map(N)(V, P)
+    g = ca.vec(G)
+    T = ca.sum2(DT)
 
-    def take(rows: int, cols: int, scale: np.ndarray) -> ca.MX:
-        nonlocal i
-        block = ca.reshape(w[i:i + rows * cols], rows, cols)
-        i += rows * cols
-        return block * ca.repmat(ca.DM(scale), 1, cols)
-
-    X = take(NX, N + 1, x_scale)
-    XC = take(NX, N * d, x_scale)
-    Uk = take(NU, N, u_scale)
-    Zc = take(NZ, N * d, z_scale)
-    Uc = ca.reshape(ca.repmat(Uk, d, 1), NU, N * d)     # the interval's inputs at each of its points
-    Fm = F.map(N * d)
-    dx, dt_ds, res, corners, course = Fm(XC, Uc, Zc, ca.DM(kappa_c.reshape(1, -1)))
-
-    inv_x = ca.DM(1.0 / x_scale)
-
-    def per_state(expr: ca.MX) -> ca.MX:
-        return expr * ca.repmat(inv_x, 1, expr.size2())
-    hrow = ca.DM(h.reshape(1, -1))
-    g, lbg, ubg = [], [], []
-
-    def add(expr: ca.MX, lo: np.ndarray | float, hi: np.ndarray | float) -> None:
-        g.append(ca.vec(expr))
-        size = expr.numel()
-        lbg.append(np.broadcast_to(np.asarray(lo, dtype=float).T.ravel() if np.ndim(lo) else lo, (size,)).copy())
-        ubg.append(np.broadcast_to(np.asarray(hi, dtype=float).T.ravel() if np.ndim(hi) else hi, (size,)).copy())
-
-    X_start = X[:, :N]
-    cols = [XC[:, j::d] for j in range(d)]
-    for j in range(d):
-        poly_slope = coll.C[0, j] * X_start
-        for r in range(1, d + 1):
-            poly_slope = poly_slope + coll.C[r, j] * cols[r - 1]
-        rhs = dx[:, j::d] * ca.repmat(hrow, NX, 1)
-        add(per_state(poly_slope - rhs), 0.0, 0.0)
-    x_end = coll.D[0] * X_start
-    for r in range(1, d + 1):
-        x_end = x_end + coll.D[r] * cols[r - 1]
-    add(per_state(X[:, 1:] - x_end), 0.0, 0.0)
-    add(res / mg, 0.0, 0.0)
-    # corners (4, N*d): bounds per collocation point, same for each corner
-    wl_row = np.tile(wl_c.reshape(1, -1), (4, 1))
-    wr_row = np.tile(wr_c.reshape(1, -1), (4, 1))
-    add(corners, -wr_row, wl_row)
-    add(course, -opts.max_abs_course_rad, opts.max_abs_course_rad)
-
-    # time and cost
-    dt_k = (ca.DM(coll.B.reshape(1, -1)) @ ca.reshape(dt_ds, d, N)) * hrow   # (1, N)
-    T = ca.sum2(dt_k)
-    J_rate = ca.MX(0.0)
-    if problem.weights.rate_penalty and N > 1:
-        h_mid = 0.5 * (h[1:] + h[:-1])
-        ranges = [2.0 * veh.delta_max_rad, veh.lam_max - veh.lam_min]
-        weights = [problem.weights.rate_delta_s, problem.weights.rate_lam_s]
-        for row, (rng, wgt) in enumerate(zip(ranges, weights)):
-            if wgt > 0:
-                du = (Uk[row, 1:] - Uk[row, :-1]) / rng
-                J_rate = J_rate + wgt * ca.sum2(du ** 2 / ca.DM(h_mid.reshape(1, -1)))
+    # input-rate penalty, J_rate = 1/2 w' H_rate w
+    u_off = NX * (N + 1) + NX * N * d
+    u_index = u_off + np.arange(N)[None, :] * NU + np.arange(NU)[:, None]
+    rate = _rate_penalty(problem, h, u_scale, u_index, nw)
+    if rate is not None:
+        r_sp, r_pos, r_nnz = _ccs(nw, nw, rate[0], rate[1])
+        H_rate = ca.DM(r_sp, np.bincount(r_pos, weights=rate[2], minlength=r_nnz))
+        J_rate = 0.5 * ca.dot(w, ca.mtimes(H_rate, w))
+        grad_rate = ca.mtimes(H_rate, w)
+    else:
+        H_rate = None
+        J_rate = ca.MX(0.0)
+        grad_rate = ca.MX(nw, 1)
     J = T + J_rate
+
+    # gradient of the time: interval gradients added into their variables
+    GR = fn["grad"].map(N)(V, P)                         # (nv, N)
+    grad_sum = _scatter(idx.T.ravel(), nw)
+    grad_f = ca.mtimes(grad_sum, ca.vec(GR)) + grad_rate
+
+    # Jacobian: interval blocks placed by row (interval) and column (variable)
+    jr, jc = fn["jac_sp"].get_triplet()
+    jr, jc = np.asarray(jr), np.asarray(jc)
+    k = np.repeat(np.arange(N), len(jr))
+    rows_g = k * ng + np.tile(jr, N)
+    cols_g = idx[np.tile(jc, N), k]
+    jac_sp, jac_pos, jac_nnz = _ccs(ng * N, nw, rows_g, cols_g)
+    JV = ca.vec(fn["jac"].map(N)(V, P))
+    order = np.empty(jac_nnz, dtype=int)
+    order[jac_pos] = np.arange(len(jac_pos))            # no duplicates: a permutation
+    jac_g = ca.MX(jac_sp, JV[order.tolist()])
+
+    # Hessian of the Lagrangian (upper triangle): interval blocks added
+    # into shared node variables, plus the constant rate-penalty Hessian
+    hr, hc = fn["hess_sp"].get_triplet()
+    hr, hc = np.asarray(hr), np.asarray(hc)
+    k = np.repeat(np.arange(N), len(hr))
+    gi, gj = idx[np.tile(hr, N), k], idx[np.tile(hc, N), k]
+    rows_h, cols_h = np.minimum(gi, gj), np.maximum(gi, gj)
+    if H_rate is not None:
+        upper = rate[0] <= rate[1]
+        rows_h = np.concatenate([rows_h, rate[0][upper]])
+        cols_h = np.concatenate([cols_h, rate[1][upper]])
+    hess_sp, hess_pos, hess_nnz = _ccs(nw, nw, rows_h, cols_h)
+    n_int = N * len(hr)
+    sigma = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", ng * N)
+    HV = ca.vec(fn["hess"].map(N)(V, P, ca.repmat(sigma, 1, N), ca.reshape(lam_g, ng, N)))
+    h_nz = ca.mtimes(_scatter(hess_pos[:n_int], hess_nnz), HV)
+    if H_rate is not None:
+        const = np.bincount(hess_pos[n_int:], weights=rate[2][upper], minlength=hess_nnz)
+        h_nz = h_nz + sigma * ca.DM(const)
+    hess_l = ca.MX(hess_sp, h_nz)
+
+    derivatives = {
+        "grad_f": ca.Function("nlp_grad_f", [w, p_sym], [J, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [w, p_sym], [g, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [w, p_sym, sigma, lam_g], [hess_l],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+    }
+    DTDS, FZ = fn["aux"].map(N)(V, P)                    # (d, N), (NZ*d, N)
+    outputs = ca.Function("outputs", [w], [T, DT, J_rate, DTDS, ca.reshape(FZ, NZ, N * d)], ["w"],
+                          ["T_s", "dt_k_s", "J_rate_s", "dt_ds_spm", "loads_N"])
+
+    # constraint bounds, interval by interval (the order of the interval function)
+    lo = np.zeros((N, ng))
+    hi = np.zeros((N, ng))
+    c0 = NX * d + NX + (NZ * d if algebraic else 0)
+    for j in range(d):
+        sl = slice(c0 + NCORNER * j, c0 + NCORNER * (j + 1))
+        lo[:, sl] = -wr_c[:, j:j + 1]
+        hi[:, sl] = wl_c[:, j:j + 1]
+    c1 = c0 + NCORNER * d
+    lo[:, c1:c1 + d] = -opts.max_abs_course_rad
+    hi[:, c1:c1 + d] = opts.max_abs_course_rad
 
     # box bounds (physical), then scaled
     x_lo = np.empty(NX); x_hi = np.empty(NX)
@@ -413,12 +724,9 @@ def transcribe(problem: OcpProblem) -> Transcription:
 
     tr = Transcription(problem=problem, road=road, coll=coll, s_nodes=s_nodes, s_coll=s_coll,
                        kappa_coll=kappa_c, w_left_coll=wl_c, w_right_coll=wr_c,
-                       x_scale=x_scale, u_scale=u_scale, z_scale=z_scale,
-                       nlp={"x": w, "f": J, "g": ca.vertcat(*g)},
-                       lbx=np.empty(0), ubx=np.empty(0),
-                       lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-                       outputs=ca.Function("outputs", [w], [T, dt_k, J_rate, dt_ds], ["w"],
-                                           ["T_s", "dt_k_s", "J_rate_s", "dt_ds_spm"]))
+                       x_scale=x_scale, u_scale=u_scale, z_scale=z_scale, algebraic_loads=algebraic,
+                       nlp={"x": w, "f": J, "g": g}, derivatives=derivatives,
+                       lbx=np.empty(0), ubx=np.empty(0), lbg=lo.ravel(), ubg=hi.ravel(), outputs=outputs)
     xc_lo = np.broadcast_to(x_lo, (N, d, NX)); xc_hi = np.broadcast_to(x_hi, (N, d, NX))
     tr.lbx = tr.pack(x_nodes_lo, xc_lo, np.tile(u_lo, (N, 1)), np.broadcast_to(z_lo, (N, d, NZ)))
     tr.ubx = tr.pack(x_nodes_hi, xc_hi, np.tile(u_hi, (N, 1)), np.broadcast_to(z_hi, (N, d, NZ)))

@@ -45,10 +45,11 @@ def _body(argv: Sequence[str] | None) -> int:
     save_result(result, out)
     if not result.success:
         print(f"{PROG}: Ipopt failed: {result.status} after {result.iterations} iterations "
-              f"(no optimum; see {out / 'summary.json'})", file=sys.stderr)
+              f"(no optimum; see {out / 'summary.json'}); what to try: {result.advice}", file=sys.stderr)
         return EXIT_SOLVER_FAILED
     print(f"{PROG}: {problem.road.name}: minimum time {result.min_time_s:.4f} s "
-          f"({result.status}, N = {problem.n_intervals}, {result.solve_time_s:.2f} s); wrote {out}",
+          f"({result.status}, N = {problem.n_intervals}, {result.iterations} iterations, build "
+          f"{result.build_time_s:.2f} s, Ipopt {result.solve_time_s:.2f} s); wrote {out}",
           file=sys.stderr)
     return EXIT_OK
 

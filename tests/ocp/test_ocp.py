@@ -15,10 +15,10 @@ from esm.model import StateIndex
 from esm.simulate import simulate
 from ocp.errors import OcpError
 from ocp.optimize import check_problem, mesh_study, scenario, solve
-from ocp.problem import (IpoptOptions, OcpProblem, StartState, default_mesh_size,
+from ocp.problem import (IpoptOptions, OcpProblem, StartState, accurate_mesh_size,
                          load_settings, scenario_problem)
 from ocp.result import save_result
-from ocp.transcription import corner_offsets, transcribe
+from ocp.transcription import corner_offsets, mesh_density, transcribe
 from planner.road import load_road, straight_road
 
 #: The independent figure of MODEL.md section 4 for ``uturn``, s.
@@ -175,6 +175,7 @@ def test_ipopt_failure_is_reported_not_hidden(uturn_problem, tmp_path):
     paths = save_result(res, tmp_path)
     summary = json.loads(paths["summary"].read_text())
     assert summary["min_time_s"] is None and summary["solver_status"] == "Maximum_Iterations_Exceeded"
+    assert "max_iter" in res.advice and summary["advice"] == res.advice
     assert not (tmp_path / "trajectory.csv").exists()
 
 
@@ -210,7 +211,7 @@ def test_closed_track_problem_is_a_full_lap():
     road = load_road("mixed_circuit")
     prob = scenario_problem(road)
     assert prob.start.v_mps == 13.0 and prob.s_end_m == pytest.approx(road.length_m)
-    assert prob.n_intervals == default_mesh_size(road.length_m)
+    assert prob.n_intervals == accurate_mesh_size(prob)
     check_problem(prob)
 
 
@@ -229,3 +230,69 @@ def test_a_start_anywhere_runs_to_the_finish_or_round_the_lap(vehicle):
     for bad in (-1.0, road.length_m, float("nan")):
         with pytest.raises(OcpError, match="s0"):
             scenario_problem(road, s0_m=bad)
+
+
+def test_assembled_derivatives_equal_casadi_autodiff(uturn_problem):
+    """The interval-by-interval Jacobian, gradient and Hessian scattered into
+    the NLP equal CasADi's own derivatives of the assembled NLP at a random
+    point (both load forms; the rate penalty on)."""
+    for loads in ("algebraic", "closed_form"):
+        prob = dataclasses.replace(uturn_problem.with_mesh(6),
+                                   options=dataclasses.replace(uturn_problem.options, loads=loads))
+        tr = transcribe(prob)
+        w, f, g = tr.nlp["x"], tr.nlp["f"], tr.nlp["g"]
+        rng = np.random.default_rng(3)
+        lo, hi = np.maximum(tr.lbx, -2.0), np.minimum(tr.ubx, 2.0)
+        w0 = lo + (hi - lo) * rng.uniform(0.2, 0.8, lo.size)
+        lam = rng.normal(size=g.numel())
+        p = ca.DM(0, 1)
+        jac_ref = ca.Function("j", [w], [ca.jacobian(g, w)])(w0)
+        grad_ref = ca.Function("gr", [w], [ca.gradient(f, w)])(w0)
+        lag = 0.7 * f + ca.dot(ca.DM(lam), g)
+        hess_ref = ca.Function("h", [w], [ca.triu(ca.hessian(lag, w)[0])])(w0)
+        jac = tr.derivatives["jac_g"](w0, p)[1]
+        grad = tr.derivatives["grad_f"](w0, p)[1]
+        hess = tr.derivatives["hess_lag"](w0, p, 0.7, lam)
+        assert np.allclose(np.array(ca.densify(jac)), np.array(ca.densify(jac_ref)), rtol=1e-9, atol=1e-9)
+        assert np.allclose(np.array(grad), np.array(grad_ref), rtol=1e-9, atol=1e-12)
+        assert np.allclose(np.array(ca.densify(hess)), np.array(ca.densify(hess_ref)), rtol=1e-8, atol=1e-8)
+
+
+def test_closed_form_loads_give_the_same_optimum(uturn_problem, uturn_solution):
+    prob = dataclasses.replace(uturn_problem, options=dataclasses.replace(uturn_problem.options,
+                                                                          loads="closed_form"))
+    res = solve(prob)
+    assert res.success, res.status
+    assert res.min_time_s == pytest.approx(uturn_solution.min_time_s, rel=1e-7)
+    # the loads of the result obey the load transfer either way
+    assert np.allclose(res.mesh.Fzf_N, uturn_solution.mesh.Fzf_N, rtol=1e-4, atol=1.0)
+    assert np.allclose(res.mesh.Fzf_N + res.mesh.Fzr_N, 1294.0 * 9.81, rtol=1e-9)
+
+
+def test_time_mesh_is_finer_where_the_guess_is_slow(uturn_problem):
+    """Intervals of equal guessed travel time: length proportional to the
+    guessed speed, so shorter in the 15 m arc than on the straights."""
+    tr = transcribe(uturn_problem)
+    h = np.diff(tr.s_nodes)
+    mid = 0.5 * (tr.s_nodes[1:] + tr.s_nodes[:-1])
+    arc = (mid > 32.0) & (mid < 30.0 + 15 * math.pi - 2.0)
+    assert np.max(h[arc]) < 0.7 * np.max(h[~arc])
+    dens = mesh_density(uturn_problem)
+    opts = uturn_problem.options
+    assert np.all((dens.ds_m >= opts.mesh_ds_min_m) & (dens.ds_m <= opts.mesh_ds_max_m))
+    # in the arc the guessed speed is sqrt(a g R): the interval is that speed times mesh_dt_s
+    v_arc = math.sqrt(opts.guess_lat_acc_g * 9.81 * 15.0)
+    assert np.median(h[arc]) == pytest.approx(v_arc * opts.mesh_dt_s, rel=0.1)
+    assert uturn_problem.n_intervals == math.ceil(dens.intervals)
+    uniform = dataclasses.replace(uturn_problem, options=dataclasses.replace(opts, mesh="uniform"))
+    assert accurate_mesh_size(uniform) == math.ceil(uniform.length_m / opts.mesh_ds_max_m)
+
+
+def test_mesh_continuation_reaches_the_same_optimum(uturn_problem, uturn_solution):
+    prob = dataclasses.replace(uturn_problem, options=dataclasses.replace(uturn_problem.options,
+                                                                          continuation=2))
+    res = solve(prob)
+    assert res.success, res.status
+    assert res.coarse_intervals == uturn_problem.n_intervals // 2 and res.coarse_iterations > 0
+    assert res.min_time_s == pytest.approx(uturn_solution.min_time_s, rel=1e-7)
+    assert len(res.mesh.s_m) == uturn_problem.n_intervals + 1
