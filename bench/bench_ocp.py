@@ -1,10 +1,18 @@
-"""Benchmark of the minimum-time OCP: solve time of ``uturn`` (aim 5 s) and of
-a full lap of the authors' circuit ``sbmp_circuit.csv`` (aim 2 min).
+"""Benchmark of the minimum-time OCP (issue 11 acceptance).
 
-Median of 3 runs each (NLP build plus Ipopt, default mesh of one interval per
-metre), printed with the ratio to the aim (below 1 meets it).
+* ``uturn`` (v0 12 m/s): build + Ipopt aim 0.6 s; minimum time within 1 % of
+  the independent 9.74 s (MODEL.md section 4).
+* ``sbmp_circuit.csv`` lap (v0 13 m/s): build + Ipopt aim 8 s; lap time
+  within 0.05 % of the 1 m reference 73.8200 s (N = 1110, uniform mesh).
+* ``--tum``: one solve of each TUM circuit (Norisring, BrandsHatch,
+  Oschersleben, Spa; reference car, gravel, v0 13 m/s), printed as the
+  README's table (length, lap time, Ipopt status, iterations, build and
+  solve time, max abs(beta), drift share).
 
-    .venv/bin/python bench/bench_ocp.py [--runs 3] [--only uturn|sbmp_circuit]
+Default mesh and settings of :func:`ocp.optimize.scenario`; median of
+``--runs`` runs, with the ratio to the aim (below 1 meets it).
+
+    .venv/bin/python bench/bench_ocp.py [--runs 3] [--only uturn|sbmp_circuit] [--tum] [--N INT]
 """
 from __future__ import annotations
 
@@ -15,33 +23,68 @@ from pathlib import Path
 
 from ocp.optimize import scenario, solve
 
-CIRCUIT = Path(__file__).resolve().parents[2] / "shared" / "data" / "tracks" / "sbmp_circuit.csv"
-CASES = {"uturn": ("uturn", 5.0), "sbmp_circuit": (str(CIRCUIT), 120.0)}
+TRACKS = Path(__file__).resolve().parents[2] / "shared" / "data" / "tracks"
+#: name -> (track, aim on build + solve in s, reference time in s, tolerance on it)
+CASES = {"uturn": ("uturn", 0.6, 9.74, 0.01),
+         "sbmp_circuit": (str(TRACKS / "sbmp_circuit.csv"), 8.0, 73.8200, 0.0005)}
+TUM = ("Norisring", "BrandsHatch", "Oschersleben", "Spa")
+
+
+def _bench_case(name: str, runs: int, n_intervals: int | None) -> bool:
+    track, aim_s, ref_s, tol = CASES[name]
+    problem = scenario(track, n_intervals=n_intervals)
+    results = [solve(problem) for _ in range(runs)]
+    total = [r.build_time_s + r.solve_time_s for r in results]
+    med = statistics.median(total)
+    last = results[-1]
+    ok = last.success
+    if ok:
+        err = last.min_time_s / ref_s - 1.0
+        ok = abs(err) <= tol
+        t_txt = f"min time {last.min_time_s:.4f} s ({100 * err:+.3f} % of {ref_s} s, limit {100 * tol:g} %)"
+    else:
+        t_txt = f"no optimum ({last.status}: {last.advice})"
+    coarse = f" (+{last.coarse_iterations} on N={last.coarse_intervals})" if last.coarse_intervals else ""
+    print(f"{name:13s} N={problem.n_intervals:5d}  build+solve median {med:6.2f} s (aim {aim_s:4.1f} s, "
+          f"ratio {med / aim_s:5.2f}; build {statistics.median(r.build_time_s for r in results):.2f} s, "
+          f"solve {statistics.median(r.solve_time_s for r in results):.2f} s)  "
+          f"iterations {last.iterations}{coarse}  {last.status}  {t_txt}  "
+          f"runs: {', '.join(f'{t:.2f}' for t in total)}", flush=True)
+    return ok and med <= aim_s
+
+
+def _tum_table() -> bool:
+    print("| circuit | length | N | lap time | Ipopt | iterations | build | solve | max abs(beta) | drift share |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    ok = True
+    for name in TUM:
+        problem = scenario(str(TRACKS / f"{name}.csv"), v0_mps=13.0)
+        res = solve(problem)
+        s = res.summary()
+        ok &= res.success
+        lap = f"{res.min_time_s:.3f} s" if res.success else f"no optimum ({res.advice})"
+        coarse = f" (+{res.coarse_iterations} coarse)" if res.coarse_intervals else ""
+        print(f"| {name} | {problem.length_m:.0f} m | {problem.n_intervals} | {lap} | {res.status} | "
+              f"{res.iterations}{coarse} | {res.build_time_s:.2f} s | {res.solve_time_s:.1f} s | "
+              f"{s['max_abs_beta_rad']:.2f} rad | {100 * s['drift_time_share']:.0f} % |", flush=True)
+    return ok
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--only", choices=sorted(CASES), default=None)
+    ap.add_argument("--N", type=int, default=None, help="mesh size override (default: the accuracy rule)")
+    ap.add_argument("--tum", action="store_true", help="also solve the four TUM circuits once each")
     args = ap.parse_args(argv)
-    failed = False
-    for name, (track, aim_s) in CASES.items():
+    ok = True
+    for name in CASES:
         if args.only and name != args.only:
             continue
-        problem = scenario(track)
-        times, results = [], []
-        for _ in range(args.runs):
-            res = solve(problem)
-            times.append(res.build_time_s + res.solve_time_s)
-            results.append(res)
-        med = statistics.median(times)
-        last = results[-1]
-        failed |= not last.success
-        t_txt = f"{last.min_time_s:.4f} s" if last.success else "no optimum"
-        print(f"{name:13s} N={problem.n_intervals:5d}  solve median {med:7.2f} s  (aim {aim_s:5.1f} s, "
-              f"ratio {med / aim_s:5.2f})  iterations {last.iterations}  {last.status}  min time {t_txt}  "
-              f"runs: {', '.join(f'{t:.2f}' for t in times)}")
-    return 1 if failed else 0
+        ok &= _bench_case(name, args.runs, args.N)
+    if args.tum:
+        ok &= _tum_table()
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -145,8 +145,6 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any) -> OcpResult:
     t0 = time.perf_counter()
     tr = transcribe(problem)
     opts = _ipopt_options(problem)
-    if warm_start is not None:
-        opts["ipopt"]["mu_init"] = problem.ipopt.warm_mu_init
     solver = ca.nlpsol("ocp", "ipopt", tr.nlp, {**opts, **tr.derivatives})
     if isinstance(warm_start, OcpResult):
         warm_start = warm_start.trajectory

@@ -113,16 +113,12 @@ class IpoptOptions:
                            doc="initial barrier parameter")
     mu_linear_decrease_factor: float = field(float, required=False, default=0.1, positive=True, high=0.999,
                                              doc="factor of the monotone barrier decrease")
-    warm_mu_init: float = field(float, required=False, default=1e-3, positive=True,
-                                doc="initial barrier parameter of a warm-started solve (not an Ipopt option)")
     linear_solver: str = field(str, required=False, default="mumps", doc="sparse linear solver")
     print_level: int = field(int, required=False, default=0, low=0, high=12, doc="Ipopt output level")
 
     def as_ipopt(self) -> dict[str, Any]:
         """Options dict for ``casadi.nlpsol(..., {'ipopt': ...})``."""
-        out = dataclasses.asdict(self)
-        out.pop("warm_mu_init")
-        return out
+        return dataclasses.asdict(self)
 
 
 @dataclasses.dataclass(frozen=True)

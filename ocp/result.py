@@ -75,15 +75,14 @@ class MeshSolution:
 #: :func:`failure_advice` falls back to the general advice).
 _ADVICE = {
     "Maximum_Iterations_Exceeded":
-        "raise the iteration limit (settings file: ipopt: {max_iter: ...}), or solve a coarser mesh "
-        "(--N) first and warm-start from it",
-    "Maximum_CpuTime_Exceeded": "allow more time, or solve a coarser mesh (--N) first",
+        "raise the iteration limit (settings file: ipopt: {max_iter: ...}), or try another mesh "
+        "size (--N)",
+    "Maximum_CpuTime_Exceeded": "allow more time, or try a coarser mesh (--N)",
     "Infeasible_Problem_Detected":
         "the start may be infeasible for the road ahead (too fast into the first corner, or too close "
         "to an edge): try a lower --v0 or a start on the centreline; check the track widths",
     "Restoration_Failed":
-        "Ipopt lost feasibility: try another mesh size (--N), a lower --v0, or a warm start from a "
-        "coarser solve",
+        "Ipopt lost feasibility: try another mesh size (--N) or a lower --v0",
     "Error_In_Step_Computation":
         "the linear systems became singular: try another mesh size (--N) or mesh rule (options: mesh)",
     "Search_Direction_Becomes_Too_Small":
@@ -93,7 +92,7 @@ _ADVICE = {
         "a model evaluation gave NaN/inf (speed near zero or course angle near 90 deg): try a lower "
         "--v0, another mesh size (--N), or a smaller options: max_abs_course_rad",
 }
-_GENERAL_ADVICE = "try another mesh size (--N), a lower --v0, or a warm start from a coarser solve"
+_GENERAL_ADVICE = "try another mesh size (--N) or a lower --v0"
 
 
 def failure_advice(status: str) -> str:
