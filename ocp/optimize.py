@@ -167,7 +167,8 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any) -> OcpResult:
     resolved = problem.to_dict()
     resolved["mesh_s_m"] = tr.s_nodes.tolist()
     resolved["ipopt_resolved"] = opts
-    result = OcpResult(status=status, success=success, iterations=int(stats.get("iter_count", 0)),
+    iterations = 0 if status == "Invalid_Option" else int(stats.get("iter_count", 0))   # not set then
+    result = OcpResult(status=status, success=success, iterations=iterations,
                        solve_time_s=solve_time, build_time_s=build_time,
                        min_time_s=T if success else None, last_iterate_time_s=T, rate_penalty_s=J_rate,
                        trajectory=traj, mesh=mesh, problem=resolved, w_opt=w)

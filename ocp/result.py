@@ -88,6 +88,9 @@ _ADVICE = {
     "Search_Direction_Becomes_Too_Small":
         "Ipopt stalled near a solution: the last iterate may be usable (last_iterate_time_s); try "
         "a looser tolerance (ipopt: {tol: 1e-6}) or another mesh size (--N)",
+    "Invalid_Option":
+        "an Ipopt option of the settings file is not available in this build (the HSL solvers "
+        "ma27/ma57 are not shipped): use linear_solver: mumps",
     "Invalid_Number_Detected":
         "a model evaluation gave NaN/inf (speed near zero or course angle near 90 deg): try a lower "
         "--v0, another mesh size (--N), or a smaller options: max_abs_course_rad",
