@@ -564,8 +564,8 @@ def _scatter(pos: np.ndarray, n_out: int) -> ca.DM:
                  np.ones(n_in))
 
 
-def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray, u_index: np.ndarray,
-                  nw: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray,
+                  u_index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The constant Hessian of the input-rate penalty ``J_rate = 1/2 w' H w``
     (``w`` scaled, ``u_index`` the positions (NU, N) of the inputs in it), as
     triplets ``(rows, cols, values)`` of the full symmetric (nw, nw) matrix
@@ -634,7 +634,7 @@ def transcribe(problem: OcpProblem) -> Transcription:
     # input-rate penalty, J_rate = 1/2 w' H_rate w
     u_off = NX * (N + 1) + NX * N * d
     u_index = u_off + np.arange(N)[None, :] * NU + np.arange(NU)[:, None]
-    rate = _rate_penalty(problem, h, u_scale, u_index, nw)
+    rate = _rate_penalty(problem, h, u_scale, u_index)
     if rate is not None:
         r_sp, r_pos, r_nnz = _ccs(nw, nw, rate[0], rate[1])
         H_rate = ca.DM(r_sp, np.bincount(r_pos, weights=rate[2], minlength=r_nnz))
