@@ -50,10 +50,11 @@ def _body(argv: Sequence[str] | None) -> int:
                 f"{problem.start.v_mps:g} m/s stays on the road (the scenario is infeasible on this surface, "
                 "e.g. the car cannot brake in time)") if result.status == "Infeasible_Problem_Detected" else ""
         print(f"{PROG}: Ipopt failed: {result.status} after {result.iterations} iterations{hint} "
-              f"(no optimum; see {out / 'summary.json'})", file=sys.stderr)
+              f"(no optimum; see {out / 'summary.json'}); what to try: {result.advice}", file=sys.stderr)
         return EXIT_SOLVER_FAILED
-    print(f"{PROG}: {problem.road.name} ({problem.vehicle.name} on {problem.surface.name}): minimum time {result.min_time_s:.4f} s "
-          f"({result.status}, N = {problem.n_intervals}, {result.solve_time_s:.2f} s); wrote {out}",
+    print(f"{PROG}: {problem.road.name} ({problem.vehicle.name} on {problem.surface.name}): minimum time "
+          f"{result.min_time_s:.4f} s ({result.status}, N = {problem.n_intervals}, {result.iterations} iterations, "
+          f"build {result.build_time_s:.2f} s, Ipopt {result.solve_time_s:.2f} s); wrote {out}",
           file=sys.stderr)
     return EXIT_OK
 
