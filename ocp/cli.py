@@ -14,7 +14,7 @@ def scenario_parser(prog: str, description: str, out_default: str) -> argparse.A
     ap.add_argument("--track", required=True, help="shipped track name or a .yaml/.csv track file")
     ap.add_argument("--v0", type=float, default=None, metavar="MPS",
                     help="start speed, m/s (default 12 on open tracks, 13 on closed)")
-    ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default: one per metre)")
+    ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default: chosen for accuracy, one interval per 0.25 s of the guessed lap)")
     ap.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output folder (default {out_default})")
     ap.add_argument("--config", type=Path, default=None, metavar="YAML",
                     help="OCP settings file with sections weights/options/ipopt (see ocp.problem)")

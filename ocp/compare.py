@@ -153,7 +153,7 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     Args:
         track: shipped track name or track file.
         v0_mps: start speed, m/s (default 12 open, 13 closed).
-        n_intervals: OCP mesh (default one interval per metre); the mesh
+        n_intervals: OCP mesh (default: the accuracy rule of ocp.problem); the mesh
             study solves ``N/4, N/2, N`` (factors of ``N // 4``) and reuses
             this solve as its finest.
         drive_fn: ``drive_scenario``-like callable

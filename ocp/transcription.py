@@ -268,37 +268,6 @@ def speed_profile(s_m: np.ndarray, kappa_1pm: np.ndarray, v0_mps: float, vehicle
     return np.clip(v, vehicle.v_min_mps, vehicle.v_max_mps)
 
 
-def curvature_breaks(road: RoadOnMesh, s0: float, s1: float, ds_m: float, tol_1pm: float) -> list[tuple[float, float]]:
-    """Discontinuities of the curvature in ``(s0, s1)``: ``[(s_m, jump_1pm)]``.
-
-    A jump between two samples ``ds_m`` apart counts when it exceeds
-    ``tol_1pm`` and four times the jumps either side (a step, not a steep
-    but smooth change); its position is refined by bisection to 1e-9 m.
-    """
-    n = max(3, int(math.ceil((s1 - s0) / ds_m)) + 1)
-    s = np.linspace(s0, s1, n)
-    k = road.kappa(s)
-    dk = np.abs(np.diff(k))
-    out = []
-    for i in np.nonzero(dk > tol_1pm)[0]:
-        left = dk[i - 1] if i > 0 else 0.0
-        right = dk[i + 1] if i + 1 < len(dk) else 0.0
-        if dk[i] <= 4.0 * max(left, right):
-            continue
-        a, b = s[i], s[i + 1]
-        ka = k[i]
-        for _ in range(60):
-            if b - a < 1e-9:
-                break
-            m = 0.5 * (a + b)
-            if abs(road.kappa(np.array([m]))[0] - ka) < 0.5 * dk[i]:
-                a = m
-            else:
-                b = m
-        out.append((0.5 * (a + b), float(dk[i])))
-    return out
-
-
 @dataclasses.dataclass(frozen=True)
 class MeshDensity:
     """Target interval length along the manoeuvre.

@@ -54,7 +54,8 @@ def _body(argv: Sequence[str] | None) -> int:
         print(f"{PROG}: Ipopt failed: {comp.ocp.status} (report without an optimum in {out})", file=sys.stderr)
         return EXIT_SOLVER_FAILED
     ratio = comp.ratio
-    print(f"{PROG}: {comp.road.name}: planner {comp.planner_time_s} s, optimum {comp.ocp_time_s:.4f} s, "
+    planner_s = "–" if comp.planner_time_s is None else format(comp.planner_time_s, ".2f")
+    print(f"{PROG}: {comp.road.name}: planner {planner_s} s, optimum {comp.ocp_time_s:.4f} s, "
           f"ratio {'–' if ratio is None else format(ratio, '.4f')}; wrote {out}", file=sys.stderr)
     return EXIT_OK
 

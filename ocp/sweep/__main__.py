@@ -52,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--v0", type=float, default=None, metavar="MPS",
                     help="start speed, m/s (default 13 on closed tracks, 12 on open)")
     ap.add_argument("--ocp", action="store_true", help="also solve the minimum-time OCP from each start")
-    ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default one per metre)")
+    ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default: chosen for accuracy, one interval per 0.25 s of the guessed lap)")
     ap.add_argument("--ocp-config", type=Path, default=None, metavar="YAML",
                     help="OCP settings file (sections weights/options/ipopt, see ocp.problem)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",

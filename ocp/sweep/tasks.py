@@ -55,7 +55,7 @@ class SweepTask:
         v0_mps: start speed [m/s].
         surface_D: peak friction coefficient D of the surface [-].
         ocp: also solve the minimum-time OCP from the same start.
-        n_intervals: OCP mesh (None: one interval per metre).
+        n_intervals: OCP mesh (None: the accuracy rule of ocp.problem).
         ocp_settings: OCP settings YAML (absolute path; None = defaults).
         cache_dir: ESM cache folder (None: :func:`esm.manifold.default_cache_dir` of the worker).
         distance_m: road length the drive covers [m] (a lap, or to the finish
@@ -186,7 +186,7 @@ def build_tasks(tracks: Sequence[str | Path], *, surfaces: Sequence[str | Path] 
         v0_mps: start speed [m/s] (default 13 closed, 12 open, as ``planner drive``).
         straight_starts: move each start of a closed lap forward by :func:`straight_start`.
         ocp: also solve the OCP from each start.
-        n_intervals: OCP mesh intervals (default one per metre).
+        n_intervals: OCP mesh intervals (default: the accuracy rule of ocp.problem).
         ocp_settings: OCP settings YAML (see :func:`ocp.problem.load_settings`).
         cache_dir: ESM cache folder of the workers (default their own default).
 
