@@ -75,7 +75,8 @@ def test_config_rejects_negative_horizon(tmp_path):
 
 def test_config_rejects_unknown_and_missing_keys(tmp_path):
     text = DEFAULT_CONFIG_PATH.read_text()
-    typo = text.replace("  max_expansions: 600", "  max_expansions: 600\n  horizon_primitivs: 3")
+    typo = text.replace("  max_expansions:", "  horizon_primitivs: 3\n  max_expansions:", 1)
+    assert typo != text
     with pytest.raises(ConfigError, match=r"\[timing\].*horizon_primitivs.*allowed fields: primitive_duration_s"):
         load_planner_config(_write(tmp_path, typo))
     with pytest.raises(ConfigError, match="unknown section.*timming"):
