@@ -180,7 +180,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     log.info("driving the planner on '%s' from s0 = %.1f m, v0 = %.1f m/s", problem.road.name, s0_m, v0)
     drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m,
                      **({} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}))
-    log.info("planner: %s, finish time %s s", drive.status, drive.finish_time_s)
+    log.info("planner: %s, finish time %s s", drive.status,
+             "–" if drive.finish_time_s is None else f"{drive.finish_time_s:.2f}")
     res = solve(problem)
     base = max(4, problem.n_intervals // max(study_factors[-1], 1))
     study_problem = problem.with_mesh(base)
