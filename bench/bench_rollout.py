@@ -1,9 +1,11 @@
 """The transient family's hot loop, one batch (46 children, 0.8 s) by three
 routes on the one model: numpy (esm.model's numpy face stepped by
 esm.simulate.rk4_step over the batch), CasADi's SX virtual machine, and the
-same SX function compiled to C (esm.common.compiled). Prints the median of
-several repeats (CPU time) and the ratios to the compiled route, for the RK4
-steps 0.02 s and 0.04 s (the default; output samples Hermite interpolated).
+same SX function compiled to C (esm.common.compiled), serial and on two
+threads. The CasADi routes return the search's per-child summary. Prints
+the median of several repeats (CPU time; wall time for the threaded route)
+and the ratios to the serial compiled route, for the RK4 steps 0.02 s and
+0.04 s (the default; output samples Hermite interpolated).
 
     .venv/bin/python bench/bench_rollout.py [--repeats N]
 """
@@ -58,6 +60,18 @@ def cpu_ms(fn, repeats: int, inner: int = 20) -> float:
     return float(np.median(ts))
 
 
+def wall_ms(fn, repeats: int, inner: int = 100) -> float:
+    """Median wall time of one call [ms] (for the threaded route)."""
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        ts.append((time.perf_counter() - t0) / inner * 1e3)
+    return float(np.median(ts))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -71,16 +85,19 @@ def main() -> None:
     x0 = np.zeros(6)
     x0[S.V], x0[S.BETA], x0[S.R] = start[:3]
     for q in (1, 2):
-        tm = TransientModel(veh, sur, DT, STEPS, RAMP, compiled_batch=C, substeps=q)
-        vm = tm._one.map(C)
+        tm = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=q, check_stride=5)
+        vm = tm._summary.map(C)
+        tm2 = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=q, check_stride=5, threads=2)
         Z = np.vstack([np.full((5, C), np.array(start)[:, None]), dT, lT])
         t_np = cpu_ms(lambda: numpy_rollout(veh, sur, x0, start[3], start[4], dT, lT, q * DT), args.repeats, 5)
         t_vm = cpu_ms(lambda: np.asarray(vm(Z)), args.repeats)
-        t_c = cpu_ms(lambda: tm.rollouts(*start, dT, lT), args.repeats)
+        t_c = cpu_ms(lambda: tm.summaries(*start, dT, lT), args.repeats)
+        t_2 = wall_ms(lambda: tm2.summaries(*start, dT, lT), args.repeats)
         how = "compiled" if tm.compiled.compiled else f"NOT compiled ({tm.compiled.reason})"
         print(f"RK4 step {q * DT:.2f} s, {C} children: numpy {t_np:6.2f} ms ({t_np / t_c:4.1f} x), "
-              f"SX virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}, "
-              f"including the conversion to numpy)")
+              f"SX virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}), "
+              f"C on 2 threads {t_2:6.2f} ms wall ({t_2 / t_c:4.2f} x); the CasADi routes include the "
+              f"conversion to numpy")
 
 
 if __name__ == "__main__":

@@ -148,11 +148,13 @@ class PrimitiveLibrary:
         compiled: compile the transient rollouts to C (cached on disk, see
             :mod:`esm.common.compiled`); False runs them in CasADi's virtual
             machine. The children are the same either way, bit for bit.
+        threads: threads that evaluate a transient batch (the same children
+            for any number).
     """
 
     def __init__(self, manifold: Manifold, vehicle: Vehicle, surface: Surface, config: PlannerConfig,
                  limits: LongitudinalLimits | None = None, max_cache_entries: int = 20000,
-                 compiled: bool = True):
+                 compiled: bool = True, threads: int = 1):
         self.config = config
         self.vehicle = vehicle
         self.surface = surface
@@ -209,11 +211,10 @@ class PrimitiveLibrary:
             D, L = np.meshgrid(np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, p.transient_n_delta),
                                np.linspace(vehicle.lam_min, vehicle.lam_max, p.transient_n_lam), indexing="ij")
             self._transient_targets = (D.ravel(), L.ravel())
-            # Every batch has the grid plus the hold: that size is compiled.
             substeps = int(round(p.transient_rk4_step_s / self.dt))
             self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps,
-                                            compiled_batch=D.size + 1 if compiled else None, substeps=substeps,
-                                            check_stride=self.check_stride)
+                                            compiled=compiled, substeps=substeps, check_stride=self.check_stride,
+                                            threads=threads)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0

@@ -43,6 +43,7 @@ import dataclasses
 import heapq
 import logging
 import math
+import os
 import time
 from typing import Any, Hashable
 
@@ -390,10 +391,14 @@ class Planner:
         compiled: compile the transient rollouts to C (cached on disk; done
             here, never inside a planning cycle); False uses CasADi's virtual
             machine. The plans are the same either way, bit for bit.
+        threads: threads that evaluate a batch of transient children
+            (default: 2 if the machine has two cores or more, else 1). The
+            plans are the same for any number; a process that already runs
+            one planner per core (a sweep worker) should pass 1.
     """
 
     def __init__(self, manifold: Manifold, road: Road, vehicle: Vehicle, surface: Surface,
-                 config: PlannerConfig, compiled: bool = True):
+                 config: PlannerConfig, compiled: bool = True, threads: int | None = None):
         self.manifold = manifold
         self.road = road
         self.vehicle = vehicle
@@ -402,7 +407,10 @@ class Planner:
         #: Cost and terminal sections as applied (augmentations off: see :func:`planner.costs.active_sections`).
         self.active_costs, self.active_terminal = active_sections(config)
         self.limits = longitudinal_limits(vehicle, surface)
-        self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits, compiled=compiled)
+        if threads is None:
+            threads = 2 if (os.cpu_count() or 1) >= 2 else 1
+        self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits, compiled=compiled,
+                                        threads=threads)
         self.raster = RoadRaster(road, config.road.raster_cell_m)
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,

@@ -140,10 +140,13 @@ class TransientModel:
         ramp_steps: steps over which the inputs ramp to their target
             (``ramp_s = ramp_steps dt_s``); the input is linear between
             samples, so the ramp is exact.
-        compiled_batch: batch size whose mapped rollout is compiled to C
-            now (None: no compiling; every batch runs in the virtual machine).
+        compiled: compile the per-child summary function to C now (cached
+            on disk); False runs it in CasADi's virtual machine. Same numbers.
         cache_dir: folder of the compiled libraries (default
             :func:`esm.common.compiled.default_compiled_dir`).
+        threads: threads that evaluate the children of a batch (CasADi's
+            thread map); the children are independent, so any number gives
+            the same numbers.
         substeps: output steps per RK4 step (the RK4 step is
             ``substeps dt_s``; it must divide ``steps`` and ``ramp_steps``).
 
@@ -153,8 +156,8 @@ class TransientModel:
     """
 
     def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
-                 compiled_batch: int | None = None, cache_dir=None, substeps: int = 1,
-                 check_stride: int | None = None):
+                 compiled: bool = False, cache_dir=None, substeps: int = 1,
+                 check_stride: int | None = None, threads: int = 1):
         if not 1 <= ramp_steps <= steps:
             raise ValueError(f"ramp_steps must be in [1, {steps}], got {ramp_steps}")
         if substeps < 1 or steps % substeps or ramp_steps % substeps:
@@ -171,10 +174,14 @@ class TransientModel:
         self._summary = self._summary_function(z, samples)
         self._mapped: dict[int, ca.Function] = {1: self._one}
         self._summaries: dict[int, ca.Function] = {}
+        if threads < 1:
+            raise ValueError(f"threads must be at least 1, got {threads}")
+        self.threads = int(threads)
         self.compiled: CompiledFunction | None = None
-        if compiled_batch is not None and compiled_batch > 1:
-            self.compiled = compiled_function(self._summary.map(int(compiled_batch)), cache_dir=cache_dir)
-            self._summaries[int(compiled_batch)] = self.compiled.function
+        self._child = self._summary
+        if compiled:
+            self.compiled = compiled_function(self._summary, cache_dir=cache_dir)
+            self._child = self.compiled.function
 
     def _summary_function(self, z: ca.SX, samples: list) -> ca.Function:
         """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
@@ -248,14 +255,16 @@ class TransientModel:
                   delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientSummaries:
         """What the search needs of each child (C,): see
         :class:`TransientSummaries`. The batch size given as
-        ``compiled_batch`` runs compiled; the numbers are those of
-        :meth:`rollouts` at the same samples, bit for bit."""
+        children run compiled when the model was built with ``compiled``
+        (on ``threads`` threads); the numbers are those of :meth:`rollouts`
+        at the same samples, bit for bit."""
         dT = np.asarray(delta_target_rad, dtype=float)
         lT = np.asarray(lam_target, dtype=float)
         C, K = len(dT), self.steps // self.check_stride
         fm = self._summaries.get(C)
         if fm is None:
-            fm = self._summaries[C] = self._summary.map(C)
+            fm = self._summaries[C] = (self._child.map(C, "thread", self.threads) if self.threads > 1
+                                       else self._child.map(C))
         out = np.asarray(fm(self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT))) \
             if C else np.zeros((3 * K + 7, 0))
         return TransientSummaries(

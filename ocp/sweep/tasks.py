@@ -308,7 +308,7 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
     config = load_planner_config(task.config)
     road = load_road(task.track)
     manifold = _manifold(vehicle, surface, task.cache_dir)
-    planner = Planner(manifold, road, vehicle, surface, config)
+    planner = Planner(manifold, road, vehicle, surface, config, threads=1)    # one planner per worker process, one core each
     res = drive(planner, start_state(road, task.v0_mps, s_m=task.s0_m), laps=1)
     pt = np.asarray(res.plan_time_ms, dtype=float)
     stats = (float(np.median(pt)), float(np.percentile(pt, 95)), float(np.max(pt))) if pt.size else (None,) * 3

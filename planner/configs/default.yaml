@@ -11,7 +11,7 @@ timing:                        # time discretisation and node budget
   check_step_s: 0.1            # [s] sub-step at which the footprint is checked during the search
   replan_period_s: 0.8         # [s] T_rep, time between replanning cycles (paper: 0.8)
   planning_time_s: 0.8         # [s] T_plan, plan from the state predicted this far ahead (<= T_rep)
-  max_expansions: 600          # [-] N_timeout, node budget (closed nodes) per search (paper: 600)
+  max_expansions: 1000         # [-] N_timeout, node budget (closed nodes) per search (paper: 600)
 
 grid:                          # hybrid A* grid cells
   cell_s_m: 3.0                # [m] along the road

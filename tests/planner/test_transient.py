@@ -78,19 +78,25 @@ def test_a_deep_drift_unwinds_within_two_primitives(model, manifold, vehicle):
 
 
 def test_compiled_batch_equals_the_virtual_machine(vehicle, gravel, tmp_path):
-    """The planner's batch runs compiled; its children are the virtual
-    machine's, bit for bit."""
+    """The planner's batches run compiled (serially or on two threads); the
+    summaries are the virtual machine's, bit for bit, and the one-child path
+    of the fine samples holds the same numbers."""
     C = 46
-    tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, compiled_batch=C, cache_dir=tmp_path, substeps=2)
+    kw = dict(substeps=2, check_stride=5, cache_dir=tmp_path)
+    vm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, compiled=False, **kw)
     dT = np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, C)
     lT = np.linspace(vehicle.lam_min, vehicle.lam_max, C)[::-1]
-    ro = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT, lT)
-    Z = np.vstack([np.full((5, C), [[12.0], [-0.45], [0.7], [0.05], [0.5]]), dT, lT])
-    vm = np.asarray(tm._one.map(C)(Z)).reshape(len(S), C, STEPS + 1).transpose(1, 2, 0)
-    if tm.compiled.compiled:
-        np.testing.assert_array_equal(ro.states, vm)
-    one = tm.rollouts(12.0, -0.45, 0.7, 0.05, 0.5, dT[7:8], lT[7:8])   # one child: the fine samples' path
-    np.testing.assert_array_equal(one.states[0], ro.states[7])
+    start = (12.0, -0.45, 0.7, 0.05, 0.5)
+    ref = vm.summaries(*start, dT, lT)
+    for threads in (1, 2):
+        tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, compiled=True, threads=threads, **kw)
+        got = tm.summaries(*start, dT, lT)
+        if tm.compiled.compiled:
+            for f in ("xc_m", "yc_m", "psic_rad", "v_end_mps", "beta_end_rad", "stray_m", "chord_m", "v_min_mps"):
+                np.testing.assert_array_equal(getattr(got, f), getattr(ref, f))
+    one = vm.rollouts(*start, dT[7:8], lT[7:8])                       # one child: the fine samples' path
+    np.testing.assert_array_equal(one.states[0, 5::5, S.X], ref.xc_m[7])
+    np.testing.assert_array_equal(one.states[0, -1, S.BETA], ref.beta_end_rad[7])
 
 
 def test_rk4_substeps_with_hermite_samples_match_the_simulator(vehicle, gravel):
