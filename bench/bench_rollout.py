@@ -48,27 +48,17 @@ def numpy_rollout(veh, sur, x0, d0, l0, dT, lT, h):
     return np.stack(out, axis=1)
 
 
-def cpu_ms(fn, repeats: int, inner: int = 20) -> float:
-    """Median CPU time of one call [ms]."""
+def median_ms(fn, repeats: int, inner: int = 20, clock=time.process_time) -> float:
+    """Median time of one call [ms] on ``clock`` (CPU time by default;
+    ``time.perf_counter`` for the threaded route, whose CPU time counts
+    both threads)."""
     fn()
     ts = []
     for _ in range(repeats):
-        t0 = time.process_time()
+        t0 = clock()
         for _ in range(inner):
             fn()
-        ts.append((time.process_time() - t0) / inner * 1e3)
-    return float(np.median(ts))
-
-
-def wall_ms(fn, repeats: int, inner: int = 100) -> float:
-    """Median wall time of one call [ms] (for the threaded route)."""
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        ts.append((time.perf_counter() - t0) / inner * 1e3)
+        ts.append((clock() - t0) / inner * 1e3)
     return float(np.median(ts))
 
 
@@ -89,10 +79,10 @@ def main() -> None:
         vm = tm._summary.map(C)
         tm2 = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=q, check_stride=5, threads=2)
         Z = np.vstack([np.full((5, C), np.array(start)[:, None]), dT, lT])
-        t_np = cpu_ms(lambda: numpy_rollout(veh, sur, x0, start[3], start[4], dT, lT, q * DT), args.repeats, 5)
-        t_vm = cpu_ms(lambda: np.asarray(vm(Z)), args.repeats)
-        t_c = cpu_ms(lambda: tm.summaries(*start, dT, lT), args.repeats)
-        t_2 = wall_ms(lambda: tm2.summaries(*start, dT, lT), args.repeats)
+        t_np = median_ms(lambda: numpy_rollout(veh, sur, x0, start[3], start[4], dT, lT, q * DT), args.repeats, 5)
+        t_vm = median_ms(lambda: np.asarray(vm(Z)), args.repeats)
+        t_c = median_ms(lambda: tm.summaries(*start, dT, lT), args.repeats)
+        t_2 = median_ms(lambda: tm2.summaries(*start, dT, lT), args.repeats, 100, time.perf_counter)
         how = "compiled" if tm.compiled.compiled else f"NOT compiled ({tm.compiled.reason})"
         print(f"RK4 step {q * DT:.2f} s, {C} children: numpy {t_np:6.2f} ms ({t_np / t_c:4.1f} x), "
               f"SX virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}), "
