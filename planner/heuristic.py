@@ -44,7 +44,13 @@ class TopSpeedBound:
         return top_speed_distance_m(np.asarray(v_mps, dtype=float), k_rem * self.Ts, self.a, self.v_max)
 
 
-def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray) -> np.ndarray:
+def straight_braking_friction(surface, lam_brake: float) -> float:
+    """``|mu_x|`` [-] of the tyre at the straight-line braking slip ``lam_brake`` (no slip angle)."""
+    from esm.model import tyre_friction
+    return float(-tyre_friction(surface, np.float64(lam_brake), np.float64(0.0))[0])
+
+
+def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray, mu_x: float | None = None) -> np.ndarray:
     """Share [-] of the straight-line braking a tyre can keep while it also
     carries the lateral friction ``mu_y`` [-]: the friction circle of the
     isotropic Magic Formula leaves ``sqrt(D^2 - mu_y^2)`` for braking, against
@@ -52,9 +58,10 @@ def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray) -> np.ndarra
     (:func:`esm.limits.longitudinal_limits`), at most 1. Where braking is
     limited by the slip bound (gravel: the friction still rises there) the
     share stays 1 until the circle binds; where the braking slip sits at the
-    tyre's peak (snow) it falls as ``sqrt(1 - (mu_y / D)^2)``."""
-    from esm.model import tyre_friction
-    mu_x = float(-tyre_friction(surface, np.float64(lam_brake), np.float64(0.0))[0])
+    tyre's peak (snow) it falls as ``sqrt(1 - (mu_y / D)^2)``. ``mu_x`` may
+    be given (:func:`straight_braking_friction`) to save computing it again."""
+    if mu_x is None:
+        mu_x = straight_braking_friction(surface, lam_brake)
     left = np.sqrt(np.maximum(surface.D ** 2 - np.asarray(mu_y, dtype=float) ** 2, 0.0))
     return np.minimum(left / max(mu_x, 1e-12), 1.0)
 
@@ -64,10 +71,11 @@ def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_
     [m/s^2] is scaled by :func:`rear_braking_share` of the lateral friction
     ``v^2 kappa / g`` the car needs there at the speed it must reach."""
     v = np.array(v_cap_mps, dtype=float)
+    mu_x = straight_braking_friction(surface, lam_brake)
     for i in range(len(v) - 2, -1, -1):
         b = brake_mps2
         if kappa_1pm[i] > 0:
-            b = brake_mps2 * float(rear_braking_share(surface, lam_brake, v[i + 1] ** 2 * kappa_1pm[i] / g_mps2))
+            b = brake_mps2 * float(rear_braking_share(surface, lam_brake, v[i + 1] ** 2 * kappa_1pm[i] / g_mps2, mu_x))
         v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * b * ds_m))
     return v
 
