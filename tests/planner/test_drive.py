@@ -191,3 +191,34 @@ def test_cli_bad_input_exits_2_without_files(tmp_path):
         assert r.returncode == 2
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
         assert not out.exists()
+
+
+def test_replanning_at_a_boundary_starts_from_the_node_key(manifold):
+    """At a primitive boundary the drive plans from the node's own start (the
+    key the plan's next primitive was computed from), so that primitive is
+    among the new search's children, exactly."""
+    import math
+    from esm.model import StateIndex as S
+    from planner.drive import _Reference
+    from planner.primitives import StartKey
+    veh, sur = load_vehicle(), load_surface()
+    road = load_road("uturn")
+    planner = Planner(manifold, road, veh, sur, load_planner_config())
+    plan = planner.plan(start_state(road, 12.0))
+    assert plan.depth >= 2
+    M = planner.config.timing.steps_per_primitive
+    ref = _Reference.of(plan)
+    root = ref.start_at(M)
+    key = StartKey(root.v_mps, root.beta_rad, root.r_radps, root.delta_rad, root.lam)
+    assert tuple(plan.node_keys[1]) == tuple(key)
+    # ... and the plan's second primitive is a child of that key, placed at the node's pose
+    b = planner.library.batch(key)
+    x0, y0, psi0 = plan.states[M, S.X], plan.states[M, S.Y], plan.states[M, S.PSI]
+    c, s = math.cos(psi0), math.sin(psi0)
+    xe = x0 + c * b.x_m - s * b.y_m
+    ye = y0 + s * b.x_m + c * b.y_m
+    err = np.hypot(xe - plan.states[2 * M, S.X], ye - plan.states[2 * M, S.Y])
+    assert err.min() < 1e-9
+    # between boundaries the drive plans from the sample itself
+    mid = ref.start_at(M // 2)
+    assert mid.v_mps == plan.states[M // 2, S.V]
