@@ -22,10 +22,12 @@ released, slip dropped) lie far from the drift's own inputs.
 
 The rollout is one CasADi ``SX`` function built from :mod:`esm.model`'s
 symbolic face (the same definition the ESM and the OCP use), mapped over the
-batch of targets, so one call integrates every child. The mapped function of
-the planner's batch size is compiled to C once (:mod:`esm.common.compiled`,
-cached on disk, built with the planner, never inside a planning cycle); the
-compiled library does the virtual machine's arithmetic, bit for bit.
+batch of targets, so one call integrates every child. For the search, the
+one-child function returns only a summary (check poses, end, speed range,
+corner stray); it is compiled to C once (:mod:`esm.common.compiled`, cached
+on disk, built with the planner, never inside a planning cycle) and mapped
+over the batch, serially or on threads. The compiled library does the
+virtual machine's arithmetic, bit for bit.
 """
 from __future__ import annotations
 
@@ -38,7 +40,7 @@ import numpy as np
 from esm.common.compiled import CompiledFunction, compiled_function
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
-from planner.road.footprint import CORNER_SIGNS
+from planner.road.footprint import corner_body_offsets
 
 log = logging.getLogger(__name__)
 
@@ -95,14 +97,14 @@ def stray_and_chord(samples: list, stride: int, length_m: float, width_m: float)
     :meth:`planner.primitives.PrimitiveLibrary._between_checks`): ``samples``
     are the (6,) states at every output step, checks every ``stride`` steps."""
     S = StateIndex
+    offsets = list(zip(*(a.tolist() for a in corner_body_offsets(length_m, width_m))))
     corners = []
     for x in samples:
         c, s_ = ca.cos(x[S.PSI]), ca.sin(x[S.PSI])
-        corners.append([(x[S.X] + (0.5 * sa * length_m) * c - (0.5 * sb * width_m) * s_,
-                         x[S.Y] + (0.5 * sa * length_m) * s_ + (0.5 * sb * width_m) * c) for sa, sb in CORNER_SIGNS])
+        corners.append([(x[S.X] + a * c - b * s_, x[S.Y] + a * s_ + b * c) for a, b in offsets])
     stray, chord2 = ca.SX(0.0), ca.SX(0.0)
     for j0 in range(0, len(samples) - 1, stride):
-        for ic in range(len(CORNER_SIGNS)):
+        for ic in range(len(offsets)):
             ax, ay = corners[j0][ic]
             ux, uy = corners[j0 + stride][ic][0] - ax, corners[j0 + stride][ic][1] - ay
             L2 = ux * ux + uy * uy

@@ -49,13 +49,20 @@ CORNER_HINT_SLACK_M = 5.0
 """Hint window of a corner's projection beyond the car's half-diagonal [m]."""
 
 
+def corner_body_offsets(length_m: float, width_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame offsets ``(a, b)`` [m] (forward, left) of the corners of a
+    ``length_m x width_m`` [m] rectangle centred on the CoG, (4,) each,
+    ordered as :data:`CORNER_SIGNS`."""
+    return (0.5 * length_m * np.array([sa for sa, _ in CORNER_SIGNS]),
+            0.5 * width_m * np.array([sb for _, sb in CORNER_SIGNS]))
+
+
 def footprint_corners_xy(x, y, psi, length_m: float, width_m: float):
     """Corners (x, y) [m] of a ``length_m x width_m`` [m] rectangle centred on
     (x, y) [m] with heading psi [rad]; arrays of shape (..., 4), ordered as
     :data:`CORNER_SIGNS`."""
     x, y, psi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, psi)))
-    a = 0.5 * length_m * np.array([sa for sa, _ in CORNER_SIGNS])
-    b = 0.5 * width_m * np.array([sb for _, sb in CORNER_SIGNS])
+    a, b = corner_body_offsets(length_m, width_m)
     c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
     return x[..., None] + a * c - b * s, y[..., None] + a * s + b * c
 
