@@ -334,20 +334,20 @@ class PrimitiveLibrary:
         s3 = (slice(None), None, None)
         g = self._ramp_residual(V[s3], B[s3], R[s3], dv, db, dr, du[:, None], dl[None, :])
         best = np.argmin(np.sum(g * g, axis=-1).reshape(len(V), -1), axis=1)
-        delta, lam = du[best // len(dl)].astype(float), dl[best % len(dl)].astype(float)
         lo, hi = np.array([-veh.delta_max_rad, veh.lam_min]), np.array([veh.delta_max_rad, veh.lam_max])
-        u = np.column_stack([delta, lam])
+        u = np.column_stack([du[best // len(dl)], dl[best % len(dl)]]).astype(float)
         eps = 1e-6
+        e = self._ramp_residual(V, B, R, dv, db, dr, u[:, 0], u[:, 1])
         for _ in range(iterations):
-            e = self._ramp_residual(V, B, R, dv, db, dr, u[:, 0], u[:, 1])
             J = np.stack([(self._ramp_residual(V, B, R, dv, db, dr, u[:, 0] + eps, u[:, 1]) - e) / eps,
                           (self._ramp_residual(V, B, R, dv, db, dr, u[:, 0], u[:, 1] + eps) - e) / eps], axis=-1)
             JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-9 * np.eye(2)
             step = np.linalg.solve(JtJ, -np.einsum("nki,nk->ni", J, e)[..., None])[..., 0]
             u_new = np.clip(u + step, lo, hi)
-            better = np.sum(self._ramp_residual(V, B, R, dv, db, dr, u_new[:, 0], u_new[:, 1]) ** 2, axis=-1) \
-                <= np.sum(e * e, axis=-1)
+            e_new = self._ramp_residual(V, B, R, dv, db, dr, u_new[:, 0], u_new[:, 1])
+            better = np.sum(e_new ** 2, axis=-1) <= np.sum(e * e, axis=-1)
             u = np.where(better[:, None], u_new, u)
+            e = np.where(better[:, None], e_new, e)             # the residual at the kept inputs
         return u[:, 0], u[:, 1]
 
     def _bicycle(self, k: StartKey, inputs: tuple[np.ndarray, np.ndarray] | None = None):
