@@ -88,6 +88,10 @@ class PrimitiveBatch:
             integration step, from the chord between the two road checks
             around it [m] (see :meth:`PrimitiveLibrary._between_checks`).
         chord_m: (C,) longest such chord [m].
+        corner_x_m, corner_y_m: (C, 4K) the footprint's corners at the check
+            sub-steps (corner by corner within each sub-step, as
+            :func:`planner.road.footprint.footprint_corners_xy`); placing the
+            batch at a node's pose is then a rotation and a shift of these.
     """
 
     family: np.ndarray
@@ -104,6 +108,8 @@ class PrimitiveBatch:
     psic_rad: np.ndarray
     stray_m: np.ndarray
     chord_m: np.ndarray
+    corner_x_m: np.ndarray
+    corner_y_m: np.ndarray
 
     def __len__(self) -> int:
         return len(self.family)
@@ -393,6 +399,9 @@ class PrimitiveLibrary:
     def _compute(self, k: StartKey) -> PrimitiveBatch:
         """All children of ``k``: end states, check sub-steps, strays."""
         cfg = self.config
+        # The transient rollouts start first: with threads they run on helper
+        # threads while the ramp families below are computed here.
+        pending = self._start_transient(k)
         fam, v1, b1, r1, d1, ls, l1 = self._ramp_targets(k)
         V, B, R, Dl, Lm = self._ramps(k, v1, b1, r1, d1, ls, l1)
         bike = self._bicycle(k)
@@ -419,7 +428,7 @@ class PrimitiveLibrary:
         # End states of the ramp families lie on the lattices already.
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
                      lam=Lm[:, -1], xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci], stray_m=dev, chord_m=chord)
-        tr = self._transient(k)
+        tr = self._finish_transient(pending)
         if tr is not None:
             # The model's end states are snapped to the lattices, so that the
             # children of a transient child share starts (and the cache).
@@ -433,7 +442,10 @@ class PrimitiveLibrary:
         else:
             parts = {name: a.copy() for name, a in parts.items()}
         xc, yc, pc = parts["xc_m"], parts["yc_m"], parts["psic_rad"]
-        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(), **parts)
+        cx, cy = footprint_corners_xy(xc, yc, pc, self.vehicle.length_m, self.vehicle.width_m)   # (C, K, 4)
+        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(),
+                              corner_x_m=cx.reshape(len(xc), 4 * len(ci)), corner_y_m=cy.reshape(len(xc), 4 * len(ci)),
+                              **parts)
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the
@@ -458,15 +470,23 @@ class PrimitiveLibrary:
         Y[:, 1:] = np.cumsum((vy[:, 1:] + vy[:, :-1]) * half_dt, axis=1)
         return X, Y, psi
 
-    def _transient(self, k: StartKey):
-        """Transient family: the :class:`planner.transient.TransientSummaries`
-        of the children that stay within the speed range and end within the
-        side-slip bound, or None when the family is off."""
+    def _start_transient(self, k: StartKey):
+        """Start the transient family's rollouts from ``k``
+        (:meth:`planner.transient.TransientModel.start_summaries`); None when
+        the family is off."""
         if self.transient is None:
             return None
         dT = np.append(self._transient_targets[0], k.delta_rad)        # the grid, and holding the start's inputs
         lT = np.append(self._transient_targets[1], k.lam)
-        sm = self.transient.summaries(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam, dT, lT)
+        return self.transient.start_summaries(k.v_mps, k.beta_rad, k.r_radps, k.delta_rad, k.lam, dT, lT)
+
+    def _finish_transient(self, pending):
+        """Transient family: the :class:`planner.transient.TransientSummaries`
+        of the children that stay within the speed range and end within the
+        side-slip bound, or None when the family is off."""
+        if pending is None:
+            return None
+        sm = pending.result()
         veh = self.vehicle
         finite = np.isfinite(sm.xc_m).all(axis=1) & np.isfinite(sm.yc_m).all(axis=1) & np.isfinite(sm.v_end_mps)
         ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= veh.v_max_mps)

@@ -72,9 +72,15 @@ class RoadRaster:
         self._tx0, self._ty0 = int(ta.min()), int(tb.min())
         ntx, nty = int(ta.max()) - self._tx0 + 1, int(tb.max()) - self._ty0 + 1
         self._ntx, self._nty = ntx, nty
-        self._tile_id = np.zeros((nty, ntx), dtype=np.int64)          # 0 = no tile
+        # Tile ids (0 = no tile), flat, with a border of empty tiles all round:
+        # a tile index clipped to [-1, ntx] x [-1, nty] then never misses the table.
         n = len(pairs)
-        self._tile_id[tb - self._ty0, ta - self._tx0] = np.arange(1, n + 1)
+        tile_id = np.zeros((nty + 2, ntx + 2), dtype=np.int64)
+        tile_id[tb - self._ty0 + 1, ta - self._tx0 + 1] = np.arange(1, n + 1)
+        self._tile_id_flat = tile_id.ravel()
+        # Tiles of a power-of-two side locate with shifts and masks (the same
+        # integers as floor division and remainder, negative ones included).
+        self._shift = T.bit_length() - 1 if T & (T - 1) == 0 else None
         # Node coordinates of every tile: (n, T+1, T+1) [row = y, column = x].
         k = np.arange(T + 1) * h
         nx = (ta * tile_m)[:, None, None] + k[None, None, :]
@@ -98,6 +104,7 @@ class RoadRaster:
         self._origin_x = self._tx0 * tile_m
         self._origin_y = self._ty0 * tile_m
         self._tile_size = size
+        self._tile_base_flat = self._tile_id_flat * size                # first node of each tile
         log.debug("road raster of %s: %d tiles of %.0f m, %d nodes", road.name, n, tile_m, n * size)
 
     def _locate(self, x: np.ndarray, y: np.ndarray):
@@ -112,12 +119,16 @@ class RoadRaster:
         fy = gy - iy
         ix = ix.astype(np.int64)
         iy = iy.astype(np.int64)
-        tx = ix // T
-        ty = iy // T
-        inside = (tx >= 0) & (tx < self._ntx) & (ty >= 0) & (ty < self._nty)
-        tid = self._tile_id[np.where(inside, ty, 0), np.where(inside, tx, 0)]
-        tid = np.where(inside, tid, 0)
-        base = tid * self._tile_size + (iy - ty * T) * self._stride + (ix - tx * T)
+        if self._shift is not None:
+            tx, ty = ix >> self._shift, iy >> self._shift
+            lx, ly = ix & (T - 1), iy & (T - 1)
+        else:
+            tx, ty = ix // T, iy // T
+            lx, ly = ix - tx * T, iy - ty * T
+        # Tiles beyond the table clip onto its empty border (tile 0).
+        row = np.minimum(np.maximum(ty, -1), self._nty) + 1
+        col = np.minimum(np.maximum(tx, -1), self._ntx) + 1
+        base = self._tile_base_flat[row * (self._ntx + 2) + col] + ly * self._stride + lx
         return base, fx, fy
 
     def _interp(self, table: np.ndarray, base, fx, fy):

@@ -59,7 +59,6 @@ from planner.costs import (active_sections, change_cost_m, change_cost_on, edge_
 from planner.heuristic import EnvelopeBound, TopSpeedBound
 from planner.primitives import PrimitiveBatch, PrimitiveLibrary, StartKey
 from planner.raster import RoadRaster
-from planner.road.footprint import footprint_corners_xy
 from planner.road import Road
 from planner.state import State
 
@@ -485,15 +484,15 @@ class Planner:
 
     def _place(self, batch: PrimitiveBatch, x0: float, y0: float, psi0: float):
         """A batch of children placed at a node's pose: CoG positions ``(C, K)``
-        [m] and yaw [rad] at the check sub-steps, and each child's smallest
-        distance [m] from a footprint corner to the road edge."""
+        [m] at the check sub-steps, and each child's smallest distance [m]
+        from a footprint corner to the road edge. The corners are the
+        batch's own (start frame), rotated and shifted to the pose."""
         c0, s0n = math.cos(psi0), math.sin(psi0)
         Xc = x0 + c0 * batch.xc_m - s0n * batch.yc_m                    # (C, K)
         Yc = y0 + s0n * batch.xc_m + c0 * batch.yc_m
-        Pc = psi0 + batch.psic_rad
-        cx, cy = footprint_corners_xy(Xc, Yc, Pc, self.vehicle.length_m, self.vehicle.width_m)   # (C, K, 4)
-        e_min = self.raster.edge_distance(cx, cy).reshape(len(batch), -1).min(axis=1)
-        return Xc, Yc, Pc, e_min
+        bx, by = batch.corner_x_m, batch.corner_y_m                     # (C, 4K)
+        e_min = self.raster.edge_distance(x0 + c0 * bx - s0n * by, y0 + s0n * bx + c0 * by).min(axis=1)
+        return Xc, Yc, e_min
 
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,
                   prune_env: EnvelopeBound | None, prune_lateral: bool) -> tuple[int, Children | None]:
@@ -509,13 +508,13 @@ class Planner:
         if n_tried == 0:
             return 0, None
         x0, y0, psi0, s0 = pose
-        Xc, Yc, Pc, e_min = self._place(batch, x0, y0, psi0)
+        Xc, Yc, e_min = self._place(batch, x0, y0, psi0)
         rows = np.flatnonzero(e_min >= self.required_clearance_m(batch))
         if len(rows) == 0:
             return n_tried, None
         xe, ye = Xc[rows, -1], Yc[rows, -1]
         se, de, _ = self.raster.frenet(xe, ye)
-        children = Children(n_tried, rows, xe, ye, Pc[rows, -1], self.road.unwrap_progress(se, s0), de,
+        children = Children(n_tried, rows, xe, ye, psi0 + batch.psi_rad[rows], self.road.unwrap_progress(se, s0), de,
                             batch.v_mps[rows], batch.beta_rad[rows], batch.r_radps[rows],
                             batch.delta_rad[rows], batch.lam[rows], e_min[rows], Xc, Yc)
         keep = None

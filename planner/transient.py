@@ -25,9 +25,12 @@ symbolic face (the same definition the ESM and the OCP use), mapped over the
 batch of targets, so one call integrates every child. For the search, the
 one-child function returns only a summary (check poses, end, speed range,
 corner stray); it is compiled to C once (:mod:`esm.common.compiled`, cached
-on disk, built with the planner, never inside a planning cycle) and mapped
-over the batch, serially or on threads. The compiled library does the
-virtual machine's arithmetic, bit for bit.
+on disk, built with the planner, never inside a planning cycle) and run over
+the batch by the library's C row loop. The compiled library does the
+virtual machine's arithmetic, bit for bit. With ``threads > 1`` that loop's
+helper threads start on a batch and :meth:`TransientModel.start_summaries`
+returns at once: the caller does its own numpy work (the other families)
+while the rollouts run, then takes the rows left.
 """
 from __future__ import annotations
 
@@ -92,6 +95,20 @@ class TransientSummaries:
     lam_end: np.ndarray
 
 
+class PendingSummaries:
+    """Summaries of one batch, possibly still being computed by helper
+    threads (:class:`esm.common.compiled.ColumnJob`); :meth:`result` joins in
+    with the rows left and waits for the rest."""
+
+    def __init__(self, build, out: np.ndarray | None = None, job=None):
+        self._build, self._out, self._job = build, out, job
+
+    def result(self) -> TransientSummaries:
+        """The :class:`TransientSummaries`."""
+        out = self._job.finish() if self._job is not None else self._out
+        return self._build(out)
+
+
 def stray_and_chord(samples: list, stride: int, length_m: float, width_m: float):
     """Symbolic corner stray and longest chord of one child (the rule of
     :meth:`planner.primitives.PrimitiveLibrary._between_checks`): ``samples``
@@ -146,9 +163,13 @@ class TransientModel:
             on disk); False runs it in CasADi's virtual machine. Same numbers.
         cache_dir: folder of the compiled libraries (default
             :func:`esm.common.compiled.default_compiled_dir`).
-        threads: threads that evaluate the children of a batch (CasADi's
-            thread map); the children are independent, so any number gives
-            the same numbers.
+        threads: threads that evaluate the children of a batch: with more
+            than one (and the compiled row loop), ``threads - 1`` helper
+            threads start on a batch at once while the caller goes on
+            (:meth:`start_summaries`), and the caller takes the rows left
+            when it asks for the result; without a compiler, CasADi's thread
+            map. The children are independent, so any number gives the same
+            numbers.
         substeps: output steps per RK4 step (the RK4 step is
             ``substeps dt_s``; it must divide ``steps`` and ``ramp_steps``).
 
@@ -156,6 +177,9 @@ class TransientModel:
         compiled: the :class:`esm.common.compiled.CompiledFunction` of the
             compiled batch size (None without one), with its compile time.
     """
+
+    #: Children a thread takes at a time when a batch is shared among threads.
+    CHUNK_ROWS = 4
 
     def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
                  compiled: bool = False, cache_dir=None, substeps: int = 1,
@@ -181,9 +205,11 @@ class TransientModel:
         self.threads = int(threads)
         self.compiled: CompiledFunction | None = None
         self._child = self._summary
+        self._columns = None
         if compiled:
             self.compiled = compiled_function(self._summary, cache_dir=cache_dir)
             self._child = self.compiled.function
+            self._columns = self.compiled.columns
 
     def _summary_function(self, z: ca.SX, samples: list) -> ca.Function:
         """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
@@ -199,7 +225,10 @@ class TransientModel:
             v_lo, v_hi = ca.fmin(v_lo, v), ca.fmax(v_hi, v)
         stray, chord = stray_and_chord(samples, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
         out += [v_lo, v_hi, stray, chord]
-        return ca.Function("transient_summary", [z], [ca.vertcat(*out)], ["z"], ["summary"])
+        # Common subexpressions (the same operation on the same operands, such as
+        # sin(beta) in the slip angles and in the rigid-body sums) are computed
+        # once: the same values, about a fifth fewer transcendental calls.
+        return ca.Function("transient_summary", [z], [ca.cse(ca.vertcat(*out))], ["z"], ["summary"])
 
     def _samples(self, z: ca.SX) -> list:
         """The symbolic rollout of one child: the (6,) states at every
@@ -253,27 +282,46 @@ class TransientModel:
         Z[5], Z[6] = dT, lT
         return Z
 
-    def summaries(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
-                  delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientSummaries:
-        """What the search needs of each child (C,): see
-        :class:`TransientSummaries`. The batch size given as
-        children run compiled when the model was built with ``compiled``
-        (on ``threads`` threads); the numbers are those of :meth:`rollouts`
-        at the same samples, bit for bit."""
+    def start_summaries(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
+                        delta_target_rad: np.ndarray, lam_target: np.ndarray) -> PendingSummaries:
+        """Start computing :meth:`summaries`; the returned
+        :class:`PendingSummaries` gives them. With the compiled column loop
+        and ``threads > 1`` the batch runs on the worker threads and this
+        returns at once; otherwise it is computed here."""
         dT = np.asarray(delta_target_rad, dtype=float)
         lT = np.asarray(lam_target, dtype=float)
         C, K = len(dT), self.steps // self.check_stride
-        fm = self._summaries.get(C)
-        if fm is None:
-            fm = self._summaries[C] = (self._child.map(C, "thread", self.threads) if self.threads > 1
-                                       else self._child.map(C))
-        out = np.asarray(fm(self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT))) \
-            if C else np.zeros((3 * K + 7, 0))
-        return TransientSummaries(
-            xc_m=out[:K].T, yc_m=out[K:2 * K].T, psic_rad=out[2 * K:3 * K].T,
-            v_end_mps=out[3 * K], beta_end_rad=out[3 * K + 1], r_end_radps=out[3 * K + 2],
-            v_min_mps=out[3 * K + 3], v_max_mps=out[3 * K + 4], stray_m=out[3 * K + 5], chord_m=out[3 * K + 6],
-            delta_end_rad=dT, lam_end=lT)
+        n_out = 3 * K + 7
+
+        def build(out: np.ndarray) -> TransientSummaries:          # out: (C, n_out), one child per row
+            return TransientSummaries(
+                xc_m=out[:, :K], yc_m=out[:, K:2 * K], psic_rad=out[:, 2 * K:3 * K],
+                v_end_mps=out[:, 3 * K], beta_end_rad=out[:, 3 * K + 1], r_end_radps=out[:, 3 * K + 2],
+                v_min_mps=out[:, 3 * K + 3], v_max_mps=out[:, 3 * K + 4], stray_m=out[:, 3 * K + 5],
+                chord_m=out[:, 3 * K + 6], delta_end_rad=dT, lam_end=lT)
+
+        if C == 0:
+            return PendingSummaries(build, np.zeros((0, n_out)))
+        Z = self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT)
+        if self._columns is None:
+            fm = self._summaries.get(C)
+            if fm is None:
+                fm = self._summaries[C] = (self._child.map(C, "thread", self.threads) if self.threads > 1
+                                           else self._child.map(C))
+            return PendingSummaries(build, np.asarray(fm(Z)).T)
+        rows = np.ascontiguousarray(Z.T)
+        if self.threads == 1:
+            return PendingSummaries(build, self._columns(rows))
+        return PendingSummaries(build, job=self._columns.start(rows, self.threads - 1, self.CHUNK_ROWS))
+
+    def summaries(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
+                  delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientSummaries:
+        """What the search needs of each child (C,): see
+        :class:`TransientSummaries`. Compiled when the model was built with
+        ``compiled`` (on ``threads`` threads); the numbers are those of
+        :meth:`rollouts` at the same samples, bit for bit."""
+        return self.start_summaries(v_mps, beta_rad, r_radps, delta0_rad, lam0, delta_target_rad,
+                                    lam_target).result()
 
     def rollouts(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
                  delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientRollouts:
