@@ -47,6 +47,7 @@ from esm.model import dynamics, kinematics, linear_dynamics, linear_tyre
 from esm.params import Surface, Vehicle
 from esm.simulate import rk4_step
 from planner.config import PlannerConfig
+from planner.ramp_kernel import RampKernel
 from planner.road.footprint import footprint_corners_xy
 from planner.transient import TransientModel
 
@@ -151,9 +152,12 @@ class PrimitiveLibrary:
         config: planner settings.
         limits: longitudinal limits (computed from the model if not given).
         max_cache_entries: the cache is cleared when it grows beyond this.
-        compiled: compile the transient rollouts to C (cached on disk, see
-            :mod:`esm.common.compiled`); False runs them in CasADi's virtual
-            machine. The children are the same either way, bit for bit.
+        compiled: compile the transient rollouts and the ramp families' rules
+            (:mod:`planner.ramp_kernel`) to C (cached on disk, see
+            :mod:`esm.common.compiled`); False runs the rollouts in CasADi's
+            virtual machine and the ramp rules in numpy (the reference). The
+            transients are the same either way, bit for bit, and so are the
+            ramp poses; the drivability gap agrees to rounding.
         threads: threads that evaluate a transient batch (the same children
             for any number).
     """
@@ -221,6 +225,13 @@ class PrimitiveLibrary:
             self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps,
                                             compiled=compiled, substeps=substeps, check_stride=self.check_stride,
                                             threads=threads)
+        #: The ramp families' drivability, poses and stray, compiled (None:
+        #: the numpy rules of this class, the reference).
+        self.ramp_kernel: RampKernel | None = None
+        if compiled:
+            self.ramp_kernel = RampKernel(vehicle, surface, self.dt, self.M, self.check_stride,
+                                          [int(np.rint(f * self.M)) for f in cfg.primitives.feasibility_check_fractions],
+                                          self._input_grid, self.Ts)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -419,15 +430,26 @@ class PrimitiveLibrary:
         # the velocity with no force to do it: e.g. turn the path right while
         # in a left-hand drift, where every tyre force points left of the
         # velocity.
-        feasible = self.drivable(V, B, R)
+        ci = self.check_idx
+        if self.ramp_kernel is not None:
+            # Compiled: the gap, poses and stray of every child in one C call
+            # (the drivability rule without its shortcuts, which only skip work).
+            rk = self.ramp_kernel.evaluate(V, B, R)
+            feasible = np.all(rk.gap2 <= cfg.primitives.feasibility_tol_mps2 ** 2, axis=1)
+            xc, yc, pc, dev, chord = rk.xc_m, rk.yc_m, rk.psic_rad, rk.stray_m, rk.chord_m
+        else:
+            feasible = self.drivable(V, B, R)
         if not np.all(feasible):
             fam, V, B, R, Dl, Lm = fam[feasible], V[feasible], B[feasible], R[feasible], Dl[feasible], Lm[feasible]
-        X, Y, psi = self._poses(V, B, R)
-        dev, chord = self._between_checks(X, Y, psi)
-        ci = self.check_idx
+        if self.ramp_kernel is not None:
+            xc, yc, pc, dev, chord = xc[feasible], yc[feasible], pc[feasible], dev[feasible], chord[feasible]
+        else:
+            X, Y, psi = self._poses(V, B, R)
+            dev, chord = self._between_checks(X, Y, psi)
+            xc, yc, pc = X[:, ci], Y[:, ci], psi[:, ci]
         # End states of the ramp families lie on the lattices already.
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
-                     lam=Lm[:, -1], xc_m=X[:, ci], yc_m=Y[:, ci], psic_rad=psi[:, ci], stray_m=dev, chord_m=chord)
+                     lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord)
         tr = self._finish_transient(pending)
         if tr is not None:
             # The model's end states are snapped to the lattices, so that the

@@ -23,16 +23,65 @@ Points outside every tile count as far off the road.
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 
 import numpy as np
 
+from esm.common.compiled import compiled_library
 from planner.road import OPEN_EXTENSION_M, Road
 
 log = logging.getLogger(__name__)
 
 #: Edge distance [m] reported off the raster (far off the road).
 OFF_RASTER_E_M = -100.0
+
+#: C of :meth:`RoadRaster.placed_min_edge`: the numpy arithmetic of
+#: :meth:`RoadRaster.edge_distance` on rotated and shifted points, in the same
+#: order, so the same numbers (compiled without fused multiply-adds); a row's
+#: minimum is NaN if any of its points is not finite, as numpy's.
+_PLACED_MIN_EDGE_C = r"""
+#include <math.h>
+
+static long long floor_div(long long a, long long b) {
+  long long q = a / b;
+  return (a % b != 0 && a < 0) ? q - 1 : q;
+}
+
+int placed_min_edge(const double* bx, const double* by, long long rows, long long cols,
+                    double x0, double y0, double c0, double s0,
+                    const double* table, const long long* tile_base, long long ntx, long long nty,
+                    double ox, double oy, double h, long long T, long long stride, int shift, double* out) {
+  long long i, j;
+  for (i = 0; i < rows; ++i) {
+    double m = INFINITY;
+    int nan = 0;
+    for (j = 0; j < cols; ++j) {
+      double px = bx[i * cols + j], py = by[i * cols + j];
+      double x = x0 + c0 * px - s0 * py;
+      double y = y0 + s0 * px + c0 * py;
+      double gx = (x - ox) / h, gy = (y - oy) / h;
+      double fx0, fy0, fx, fy, v00, v10, v01, v11, e;
+      long long ix, iy, tx, ty, row, col, base;
+      if (!(fabs(gx) < 4e18) || !(fabs(gy) < 4e18)) { nan = 1; continue; }
+      fx0 = floor(gx); fy0 = floor(gy);
+      fx = gx - fx0; fy = gy - fy0;
+      ix = (long long) fx0; iy = (long long) fy0;
+      if (shift >= 0) { tx = ix >> shift; ty = iy >> shift; }   /* GCC and Clang: arithmetic shift */
+      else { tx = floor_div(ix, T); ty = floor_div(iy, T); }
+      row = (ty < -1 ? -1 : (ty > nty ? nty : ty)) + 1;
+      col = (tx < -1 ? -1 : (tx > ntx ? ntx : tx)) + 1;
+      base = tile_base[row * (ntx + 2) + col] + (iy - ty * T) * stride + (ix - tx * T);
+      v00 = table[base]; v10 = table[base + 1]; v01 = table[base + stride]; v11 = table[base + stride + 1];
+      e = (v00 + (v10 - v00) * fx) * (1.0 - fy) + (v01 + (v11 - v01) * fx) * fy;
+      if (e != e) nan = 1;
+      else if (e < m) m = e;
+    }
+    out[i] = nan ? NAN : m;
+  }
+  return 0;
+}
+"""
 
 
 class RoadRaster:
@@ -43,9 +92,12 @@ class RoadRaster:
         cell_m: node spacing of the raster [m].
         tile_cells: cells per tile side.
         pad_m: extra width around the road edges that is rastered [m].
+        compiled: compile :meth:`placed_min_edge` to C (cached on disk;
+            the same numbers as numpy); without a compiler numpy is used.
     """
 
-    def __init__(self, road: Road, cell_m: float = 0.5, tile_cells: int = 64, pad_m: float = 4.0):
+    def __init__(self, road: Road, cell_m: float = 0.5, tile_cells: int = 64, pad_m: float = 4.0,
+                 compiled: bool = False):
         self.road = road
         self.cell_m = float(cell_m)
         self.tile_cells = int(tile_cells)
@@ -105,6 +157,20 @@ class RoadRaster:
         self._origin_y = self._ty0 * tile_m
         self._tile_size = size
         self._tile_base_flat = self._tile_id_flat * size                # first node of each tile
+        self._placed_c = None
+        if compiled:
+            built = compiled_library("placed_min_edge", _PLACED_MIN_EDGE_C)
+            if built.library is None:
+                log.warning("road raster: numpy for the footprint check (%s)", built.reason)
+            else:
+                fn = ctypes.CDLL(str(built.library)).placed_min_edge
+                dbl, i64 = ctypes.POINTER(ctypes.c_double), ctypes.c_longlong
+                fn.argtypes = [dbl, dbl, i64, i64, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                               ctypes.c_double, dbl, ctypes.POINTER(i64), i64, i64, ctypes.c_double,
+                               ctypes.c_double, ctypes.c_double, i64, i64, ctypes.c_int, dbl]
+                self._placed_c = fn
+                self._c_table = self._e.ctypes.data_as(dbl)
+                self._c_tiles = self._tile_base_flat.ctypes.data_as(ctypes.POINTER(i64))
         log.debug("road raster of %s: %d tiles of %.0f m, %d nodes", road.name, n, tile_m, n * size)
 
     def _locate(self, x: np.ndarray, y: np.ndarray):
@@ -144,6 +210,28 @@ class RoadRaster:
         positive inside (interpolated)."""
         base, fx, fy = self._locate(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         return self._interp(self._e, base, fx, fy)
+
+    def placed_min_edge(self, x0: float, y0: float, c0: float, s0: float, bx: np.ndarray,
+                        by: np.ndarray) -> np.ndarray:
+        """(C,) smallest :meth:`edge_distance` [m] over each row of points
+        ``(bx, by)`` (C, P) [m] given in a frame at ``(x0, y0)`` [m] rotated
+        by the angle whose cosine and sine are ``c0, s0`` (the point is
+        ``(x0 + c0 bx - s0 by, y0 + s0 bx + c0 by)``). Compiled when the raster
+        was built with ``compiled``: the same numbers."""
+        if self._placed_c is None:
+            return self.edge_distance(x0 + c0 * bx - s0 * by, y0 + s0 * bx + c0 * by).min(axis=1)
+        bx = np.ascontiguousarray(bx, dtype=np.float64)
+        by = np.ascontiguousarray(by, dtype=np.float64)
+        rows, cols = bx.shape
+        out = np.empty(rows)
+        if rows == 0:
+            return out
+        dbl = ctypes.POINTER(ctypes.c_double)
+        self._placed_c(bx.ctypes.data_as(dbl), by.ctypes.data_as(dbl), rows, cols, x0, y0, c0, s0,
+                       self._c_table, self._c_tiles, self._ntx, self._nty, self._origin_x, self._origin_y,
+                       self.cell_m, self.tile_cells, self._stride,
+                       -1 if self._shift is None else self._shift, out.ctypes.data_as(dbl))
+        return out
 
     def frenet(self, x, y):
         """Interpolated ``(s, d, e)`` [m] at points (x, y) [m]; for a closed

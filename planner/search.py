@@ -410,7 +410,7 @@ class Planner:
             threads = 2 if (os.cpu_count() or 1) >= 2 else 1
         self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits, compiled=compiled,
                                         threads=threads)
-        self.raster = RoadRaster(road, config.road.raster_cell_m)
+        self.raster = RoadRaster(road, config.road.raster_cell_m, compiled=compiled)
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
                                              timing.primitive_duration_s)
@@ -490,8 +490,7 @@ class Planner:
         c0, s0n = math.cos(psi0), math.sin(psi0)
         Xc = x0 + c0 * batch.xc_m - s0n * batch.yc_m                    # (C, K)
         Yc = y0 + s0n * batch.xc_m + c0 * batch.yc_m
-        bx, by = batch.corner_x_m, batch.corner_y_m                     # (C, 4K)
-        e_min = self.raster.edge_distance(x0 + c0 * bx - s0n * by, y0 + s0n * bx + c0 * by).min(axis=1)
+        e_min = self.raster.placed_min_edge(x0, y0, c0, s0n, batch.corner_x_m, batch.corner_y_m)
         return Xc, Yc, e_min
 
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,

@@ -46,9 +46,10 @@ log = logging.getLogger(__name__)
 
 #: Flags of the compiler. -O1 runs these functions as fast as -O3 (measured
 #: on the transient rollouts) and compiles in less time; no fast-math, so the
-#: arithmetic stays IEEE and equal to the virtual machine's. -pthread for the
-#: helper threads of the row loop.
-COMPILE_FLAGS = ("-O1", "-fPIC", "-shared", "-pthread")
+#: arithmetic stays IEEE and equal to the virtual machine's; no fused
+#: multiply-adds either, so each product is rounded as in numpy. -pthread for
+#: the helper threads of the row loop.
+COMPILE_FLAGS = ("-O1", "-ffp-contract=off", "-fPIC", "-shared", "-pthread")
 
 
 def default_compiled_dir() -> Path:
@@ -263,6 +264,55 @@ class CompiledFunction:
     columns: ColumnCaller | None = None
 
 
+@dataclasses.dataclass(frozen=True)
+class CompiledLibrary:
+    """A shared library compiled from C source (or why there is none).
+
+    Attributes:
+        library: path of the shared library (None if it could not be built).
+        compile_time_s: seconds spent compiling now (0 when cached).
+        reason: why there is no library (empty if there is).
+    """
+
+    library: Path | None
+    compile_time_s: float
+    reason: str = ""
+
+
+def compiled_library(name: str, source: str, cache_dir: str | Path | None = None,
+                     compiler: str | None = None, salt: str = "") -> CompiledLibrary:
+    """C ``source`` compiled to a shared library, from the disk cache if it
+    is there (named ``<name>_<hash>.so``, the hash of the source, the
+    compiler, the flags and ``salt``). Compiling goes to a temporary file
+    first and is moved into place atomically. Never raises for a missing or
+    failing compiler: the result then has no library and says why."""
+    t0 = time.perf_counter()
+    cc = compiler or find_compiler()
+    if cc is None:
+        return CompiledLibrary(None, 0.0, "no C compiler (set CC)")
+    digest = hashlib.sha256("\n".join([source, cc, *COMPILE_FLAGS, salt]).encode()).hexdigest()[:20]
+    folder = Path(cache_dir) if cache_dir is not None else default_compiled_dir()
+    lib = folder / f"{name}_{digest}.so"
+    if lib.exists():
+        return CompiledLibrary(lib, 0.0)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / f"{name}.c"
+            src.write_text(source)
+            out = Path(tmp) / lib.name
+            run = subprocess.run([cc, *COMPILE_FLAGS, str(src), "-o", str(out), "-lm"],
+                                 capture_output=True, text=True)
+            if run.returncode != 0:
+                raise OSError(run.stderr.strip()[-400:] or f"exit code {run.returncode}")
+            os.replace(out, lib)                   # atomic: other processes see all or nothing
+    except OSError as exc:
+        return CompiledLibrary(None, 0.0, f"compile failed: {exc}")
+    dt = time.perf_counter() - t0
+    log.info("compiled %s in %.1f s -> %s", name, dt, lib)
+    return CompiledLibrary(lib, dt)
+
+
 def compiled_function(fn: ca.Function, cache_dir: str | Path | None = None,
                       compiler: str | None = None) -> CompiledFunction:
     """``fn`` compiled to C and loaded back, from the disk cache if it is there.
@@ -277,11 +327,6 @@ def compiled_function(fn: ca.Function, cache_dir: str | Path | None = None,
         :class:`CompiledFunction`; its ``function`` is ``fn`` itself when no
         compiler is found or compiling fails (logged as a warning).
     """
-    t0 = time.perf_counter()
-    cc = compiler or find_compiler()
-    if cc is None:
-        log.warning("no C compiler found (set CC): %s runs in CasADi's virtual machine", fn.name())
-        return CompiledFunction(fn, False, None, 0.0, "no C compiler")
     name = fn.name()
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     gen.add(fn)
@@ -289,30 +334,12 @@ def compiled_function(fn: ca.Function, cache_dir: str | Path | None = None,
     loop = _column_loop_source(fn)
     if loop is not None:
         source += loop
-    digest = hashlib.sha256("\n".join([source, cc, *COMPILE_FLAGS, ca.__version__]).encode()).hexdigest()[:20]
-    folder = Path(cache_dir) if cache_dir is not None else default_compiled_dir()
-    lib = folder / f"{name}_{digest}.so"
-    fresh = False
-    if not lib.exists():
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                src = Path(tmp) / f"{name}.c"
-                src.write_text(source)
-                out = Path(tmp) / lib.name
-                run = subprocess.run([cc, *COMPILE_FLAGS, str(src), "-o", str(out), "-lm"],
-                                     capture_output=True, text=True)
-                if run.returncode != 0:
-                    raise OSError(run.stderr.strip()[-400:] or f"exit code {run.returncode}")
-                os.replace(out, lib)                   # atomic: other processes see all or nothing
-            fresh = True
-        except OSError as exc:
-            log.warning("compiling %s failed (%s): it runs in CasADi's virtual machine", name, exc)
-            return CompiledFunction(fn, False, None, 0.0, f"compile failed: {exc}")
+    built = compiled_library(name, source, cache_dir=cache_dir, compiler=compiler, salt=ca.__version__)
+    if built.library is None:
+        log.warning("%s runs in CasADi's virtual machine (%s)", name, built.reason)
+        return CompiledFunction(fn, False, None, 0.0, built.reason)
+    lib, dt = built.library, built.compile_time_s
     loaded = ca.external(name, str(lib))
-    dt = time.perf_counter() - t0 if fresh else 0.0
-    if fresh:
-        log.info("compiled %s in %.1f s -> %s", name, dt, lib)
     columns = None
     if loop is not None:
         columns = ColumnCaller(lib, name, fn.nnz_in(0), fn.nnz_out(0))
