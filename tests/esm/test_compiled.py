@@ -3,7 +3,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from esm.common.compiled import compiled_function, find_compiler
+from esm.common.compiled import compiled_function, compiled_library, find_compiler
 
 
 def _fn():
@@ -29,3 +29,55 @@ def test_a_failing_compiler_falls_back_to_the_virtual_machine(tmp_path):
     out = compiled_function(f, cache_dir=tmp_path, compiler="false")      # `false` exits with 1
     assert not out.compiled and out.function is f and "compile failed" in out.reason
     assert not list(tmp_path.glob("*.so"))
+
+
+def _one_child():
+    x = ca.SX.sym("x", 3)
+    return ca.Function("probe_rows", [x], [ca.vertcat(ca.atan2(x[0], x[1]) * x[2], ca.tan(x[1]) - x[0], x[2] ** 2)])
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+@pytest.mark.parametrize("helpers", [0, 1, 3])
+def test_row_loop_equals_casadi_on_every_row_with_any_helpers(tmp_path, helpers):
+    """A one-in, one-out function gets the C row loop: serially and shared
+    with helper threads (any number, rows not a multiple of the chunk) it
+    gives CasADi's numbers, bit for bit."""
+    f = _one_child()
+    out = compiled_function(f, cache_dir=tmp_path)
+    assert out.columns is not None
+    rows = np.random.default_rng(2).normal(size=(23, 3))
+    ref = np.asarray(f.map(23)(rows.T)).T
+    np.testing.assert_array_equal(out.columns(rows), ref)
+    job = out.columns.start(rows, helpers, chunk=4)
+    assert job.helpers == helpers
+    np.testing.assert_array_equal(job.finish(), ref)
+    np.testing.assert_array_equal(job.finish(), ref)               # a second finish returns the same rows
+    np.testing.assert_array_equal(out.columns(rows[:0]), np.zeros((0, 3)))
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+def test_row_loop_rejects_a_wrong_shape(tmp_path):
+    out = compiled_function(_one_child(), cache_dir=tmp_path)
+    with pytest.raises(ValueError, match=r"expected an \(n, 3\) array"):
+        out.columns(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="out must be"):
+        out.columns(np.zeros((4, 3)), out=np.zeros((3, 3)))
+
+
+def test_functions_of_several_inputs_get_no_row_loop(tmp_path):
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    out = compiled_function(ca.Function("two_in", [x, y], [x * y]), cache_dir=tmp_path)
+    assert out.columns is None
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+def test_compiled_library_is_cached_by_its_source(tmp_path):
+    src = "double twice(double x) { return 2.0 * x; }\n"
+    first = compiled_library("twice", src, cache_dir=tmp_path)
+    assert first.library is not None and first.compile_time_s > 0
+    again = compiled_library("twice", src, cache_dir=tmp_path)
+    assert again.library == first.library and again.compile_time_s == 0.0
+    other = compiled_library("twice", src + "/* changed */\n", cache_dir=tmp_path)
+    assert other.library != first.library
+    broken = compiled_library("broken", "this is not C", cache_dir=tmp_path)
+    assert broken.library is None and "compile failed" in broken.reason

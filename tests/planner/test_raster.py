@@ -178,3 +178,31 @@ def test_points_far_off_the_road_are_off_the_raster(which, request):
     # Between the road and the end of the tiles, the raster says off the road too.
     between = (dist > width + 2.0) & ~far
     assert np.all(raster.edge_distance(px[between], py[between]) < 0.0)
+
+
+@pytest.mark.parametrize("tile_cells", [64, 50])          # shifts, and plain floor division
+def test_placed_min_edge_in_c_gives_numpys_numbers(tile_cells):
+    """The compiled footprint check of a placed batch is edge_distance's
+    arithmetic: the same numbers, NaN for a row with a point that is not
+    finite, the off-raster value for points far away."""
+    from esm.common.compiled import find_compiler
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    road = load_road("mixed_circuit")
+    fast = RoadRaster(road, CELL_M, tile_cells=tile_cells, compiled=True)
+    ref = RoadRaster(road, CELL_M, tile_cells=tile_cells)
+    assert fast._placed_c is not None and ref._placed_c is None
+    rng = np.random.default_rng(4)
+    s = rng.uniform(0.0, road.length_m, 60)
+    x0, y0 = road.to_cartesian(s, rng.uniform(-8.0, 8.0, 60))
+    for i in range(60):
+        bx, by = rng.normal(0.0, 4.0, (30, 32)), rng.normal(0.0, 4.0, (30, 32))
+        if i == 0:
+            bx[3, 5], by[4, 0], bx[6] = np.nan, np.inf, 1e6
+        c0, s0 = np.cos(0.3 * i), np.sin(0.3 * i)
+        a = fast.placed_min_edge(float(x0[i]), float(y0[i]), c0, s0, bx, by)
+        with np.errstate(invalid="ignore"):
+            b = ref.placed_min_edge(float(x0[i]), float(y0[i]), c0, s0, bx, by)
+        np.testing.assert_array_equal(a, b)
+        if i == 0:
+            assert np.isnan(a[3]) and np.isnan(a[4]) and a[6] == OFF_RASTER_E_M
