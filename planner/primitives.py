@@ -229,9 +229,7 @@ class PrimitiveLibrary:
         #: the numpy rules of this class, the reference).
         self.ramp_kernel: RampKernel | None = None
         if compiled:
-            self.ramp_kernel = RampKernel(vehicle, surface, self.dt, self.M, self.check_stride,
-                                          [int(np.rint(f * self.M)) for f in cfg.primitives.feasibility_check_fractions],
-                                          self._input_grid, self.Ts)
+            self.ramp_kernel = RampKernel(vehicle, surface, self.dt, self.M, self.check_stride, self._input_grid)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
@@ -308,7 +306,6 @@ class PrimitiveLibrary:
         # Both only skip work: the answer is the same as checking everything.
         cap2 = (self.surface.D * self.vehicle.gravity_mps2 + cfg.primitives.feasibility_tol_mps2) ** 2
         ok = np.ones(C, dtype=bool)
-        du, dl = self._input_grid
         for frac in cfg.primitives.feasibility_check_fractions:
             j = int(np.rint(frac * self.M))
             idx = np.flatnonzero(ok)
@@ -321,15 +318,26 @@ class PrimitiveLibrary:
             need_long, need_lat = need_long[possible], need_lat[possible]
             if len(idx) == 0:
                 break
-            # Inputs as a (delta column) x (lam row) grid: each tyre is then
-            # evaluated on its own axis only (the front depends on delta, the
-            # rear on lam), and just the loads and rigid-body sums on the grid.
-            s3 = (slice(None), None, None)
-            dyn = dynamics(self.vehicle, self.surface, v[s3], b[s3], r[s3], du[:, None], dl[None, :])
-            gx = dyn.v_dot - need_long[s3]
-            gy = v[s3] * (dyn.beta_dot + r[s3]) - need_lat[s3]
-            ok[idx] = np.min(gx * gx + gy * gy, axis=(1, 2)) <= tol2
+            ok[idx] = self._grid_gap2(v, b, r, need_long, need_lat) <= tol2
         return ok
+
+    def _grid_gap2(self, v: np.ndarray, b: np.ndarray, r: np.ndarray, need_long: np.ndarray,
+                   need_lat: np.ndarray) -> np.ndarray:
+        """(n,) smallest squared gap [(m/s^2)^2] between the needed
+        accelerations (along, across the path) and the model's at ``(v, b,
+        r)`` over the input grid: compiled (:class:`planner.ramp_kernel.RampKernel`),
+        or numpy (the reference)."""
+        if self.ramp_kernel is not None:
+            return self.ramp_kernel.gap2(v, b, r, need_long, need_lat)
+        # Inputs as a (delta column) x (lam row) grid: each tyre is then
+        # evaluated on its own axis only (the front depends on delta, the
+        # rear on lam), and just the loads and rigid-body sums on the grid.
+        du, dl = self._input_grid
+        s3 = (slice(None), None, None)
+        dyn = dynamics(self.vehicle, self.surface, v[s3], b[s3], r[s3], du[:, None], dl[None, :])
+        gx = dyn.v_dot - need_long[s3]
+        gy = v[s3] * (dyn.beta_dot + r[s3]) - need_lat[s3]
+        return np.min(gx * gx + gy * gy, axis=(1, 2))
 
     def _ramp_residual(self, v, b, r, dv, db, dr, delta, lam) -> np.ndarray:
         """(..., 3) gap [m/s^2] between the model's derivatives at ``(v, b,
@@ -431,18 +439,12 @@ class PrimitiveLibrary:
         # in a left-hand drift, where every tyre force points left of the
         # velocity.
         ci = self.check_idx
-        if self.ramp_kernel is not None:
-            # Compiled: the gap, poses and stray of every child in one C call
-            # (the drivability rule without its shortcuts, which only skip work).
-            rk = self.ramp_kernel.evaluate(V, B, R)
-            feasible = np.all(rk.gap2 <= cfg.primitives.feasibility_tol_mps2 ** 2, axis=1)
-            xc, yc, pc, dev, chord = rk.xc_m, rk.yc_m, rk.psic_rad, rk.stray_m, rk.chord_m
-        else:
-            feasible = self.drivable(V, B, R)
+        feasible = self.drivable(V, B, R)
         if not np.all(feasible):
             fam, V, B, R, Dl, Lm = fam[feasible], V[feasible], B[feasible], R[feasible], Dl[feasible], Lm[feasible]
         if self.ramp_kernel is not None:
-            xc, yc, pc, dev, chord = xc[feasible], yc[feasible], pc[feasible], dev[feasible], chord[feasible]
+            rp = self.ramp_kernel.poses(V, B, R)                  # compiled: the same numbers as below
+            xc, yc, pc, dev, chord = rp.xc_m, rp.yc_m, rp.psic_rad, rp.stray_m, rp.chord_m
         else:
             X, Y, psi = self._poses(V, B, R)
             dev, chord = self._between_checks(X, Y, psi)

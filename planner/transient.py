@@ -179,7 +179,7 @@ class TransientModel:
     """
 
     #: Children a thread takes at a time when a batch is shared among threads.
-    CHUNK_ROWS = 4
+    CHUNK_ROWS = 2
 
     def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
                  compiled: bool = False, cache_dir=None, substeps: int = 1,
@@ -210,6 +210,8 @@ class TransientModel:
             self.compiled = compiled_function(self._summary, cache_dir=cache_dir)
             self._child = self.compiled.function
             self._columns = self.compiled.columns
+        #: Helper threads of the compiled batches (None: serial, or no compiler).
+        self._pool = self._columns.pool(self.threads - 1) if self._columns is not None and self.threads > 1 else None
 
     def _summary_function(self, z: ca.SX, samples: list) -> ca.Function:
         """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
@@ -310,9 +312,9 @@ class TransientModel:
                                            else self._child.map(C))
             return PendingSummaries(build, np.asarray(fm(Z)).T)
         rows = np.ascontiguousarray(Z.T)
-        if self.threads == 1:
+        if self._pool is None:
             return PendingSummaries(build, self._columns(rows))
-        return PendingSummaries(build, job=self._columns.start(rows, self.threads - 1, self.CHUNK_ROWS))
+        return PendingSummaries(build, job=self._pool.start(rows, self.CHUNK_ROWS))
 
     def summaries(self, v_mps: float, beta_rad: float, r_radps: float, delta0_rad: float, lam0: float,
                   delta_target_rad: np.ndarray, lam_target: np.ndarray) -> TransientSummaries:

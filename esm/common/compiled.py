@@ -18,13 +18,13 @@ function is returned and a warning is logged: slower, same results.
 
 A function of one dense vector in and one dense vector out also gets row
 loops in C: the function on every row of a batch, serially, or shared with
-helper threads that the C starts (POSIX threads), called through
-:mod:`ctypes` as :class:`ColumnCaller`. The calls skip CasADi's argument
-conversion and release Python's global interpreter lock. So
-:meth:`ColumnCaller.start` returns while its helpers work, and the caller
-goes on with numpy work of its own; the helpers never need the lock (a
-Python worker thread would wait for it, and a CasADi ``Function`` call holds
-it throughout).
+helper threads kept by the C (POSIX threads, :class:`RowPool`), called
+through :mod:`ctypes` as :class:`ColumnCaller`. The calls skip CasADi's
+argument conversion and release Python's global interpreter lock. So
+:meth:`RowPool.start` returns while the helpers work, and the caller goes
+on with numpy work of its own; the helpers never need the lock (a Python
+worker thread would wait for it, and a CasADi ``Function`` call holds it
+throughout).
 """
 from __future__ import annotations
 
@@ -36,7 +36,9 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
+import weakref
 from pathlib import Path
 
 import casadi as ca
@@ -71,16 +73,18 @@ def find_compiler() -> str | None:
     return None
 
 
-#: Most helper threads one batch may start.
+#: Most helper threads of one pool.
 MAX_HELPERS = 8
 
 #: C appended to a generated one-in, one-out function (formatted with the
 #: function's name and sizes): the function on the rows [a, b) of a batch
 #: (one input vector per row), serially (``<name>_columns``), or shared with
-#: helper threads (``<name>_start`` ... ``<name>_finish``): the helpers take
-#: chunks of rows from a shared counter, and so does the caller when it
-#: finishes, then it joins them. Each thread has its own work vectors, on its
-#: stack. No state outlives a batch, so nothing is left over after a fork.
+#: the helper threads of a pool (``<name>_pool_open``, ``_post``, ``_finish``,
+#: ``_close``). The helpers wait on a condition variable; a posted batch
+#: wakes them, and they take chunks of rows from a shared counter, as does
+#: the caller when it finishes the batch. ``finish`` returns once no helper
+#: is inside the batch any more, so its memory may then go. Each thread has
+#: its own work vectors, on its stack.
 _COLUMN_LOOP = """
 #include <pthread.h>
 
@@ -90,11 +94,18 @@ typedef struct {{
   casadi_int n, chunk;
   casadi_int next;
   int failed;
-  int helpers;
-  pthread_t thread[{max_helpers}];
 }} {name}_job;
 
+typedef struct {{
+  pthread_mutex_t mx;
+  pthread_cond_t wake, idle;
+  {name}_job* job;
+  int stop, busy, threads;
+  pthread_t thread[{max_helpers}];
+}} {name}_pool;
+
 CASADI_SYMBOL_EXPORT int {name}_job_size(void) {{ return (int) sizeof({name}_job); }}
+CASADI_SYMBOL_EXPORT int {name}_pool_size(void) {{ return (int) sizeof({name}_pool); }}
 
 static int {name}_rows(const casadi_real* in, casadi_real* out, casadi_int a, casadi_int b) {{
   const casadi_real* arg[{sz_arg}] = {{0}};
@@ -124,31 +135,71 @@ static void {name}_drain({name}_job* job) {{
   }}
 }}
 
-static void* {name}_helper(void* job) {{
-  {name}_drain(({name}_job*) job);
+static void* {name}_helper(void* arg) {{
+  {name}_pool* pool = ({name}_pool*) arg;
+  pthread_mutex_lock(&pool->mx);
+  while (!pool->stop) {{
+    {name}_job* job = pool->job;
+    if (job != 0 && __atomic_load_n(&job->next, __ATOMIC_RELAXED) < job->n) {{
+      pool->busy++;
+      pthread_mutex_unlock(&pool->mx);
+      {name}_drain(job);
+      pthread_mutex_lock(&pool->mx);
+      if (--pool->busy == 0) pthread_cond_broadcast(&pool->idle);
+    }} else {{
+      pthread_cond_wait(&pool->wake, &pool->mx);
+    }}
+  }}
+  pthread_mutex_unlock(&pool->mx);
   return 0;
 }}
 
-CASADI_SYMBOL_EXPORT int {name}_start({name}_job* job, const casadi_real* in, casadi_real* out,
-                                     casadi_int n, casadi_int chunk, int helpers) {{
+CASADI_SYMBOL_EXPORT int {name}_pool_open({name}_pool* pool, int threads) {{
+  pthread_mutex_init(&pool->mx, 0);
+  pthread_cond_init(&pool->wake, 0);
+  pthread_cond_init(&pool->idle, 0);
+  pool->job = 0;
+  pool->stop = 0;
+  pool->busy = 0;
+  pool->threads = 0;
+  if (threads > {max_helpers}) threads = {max_helpers};
+  while (pool->threads < threads
+         && pthread_create(&pool->thread[pool->threads], 0, {name}_helper, pool) == 0) pool->threads++;
+  return pool->threads;
+}}
+
+CASADI_SYMBOL_EXPORT void {name}_pool_close({name}_pool* pool) {{
+  int k;
+  pthread_mutex_lock(&pool->mx);
+  pool->stop = 1;
+  pthread_cond_broadcast(&pool->wake);
+  pthread_mutex_unlock(&pool->mx);
+  for (k = 0; k < pool->threads; ++k) pthread_join(pool->thread[k], 0);
+  pthread_cond_destroy(&pool->idle);
+  pthread_cond_destroy(&pool->wake);
+  pthread_mutex_destroy(&pool->mx);
+}}
+
+CASADI_SYMBOL_EXPORT void {name}_post({name}_pool* pool, {name}_job* job, const casadi_real* in,
+                                     casadi_real* out, casadi_int n, casadi_int chunk) {{
   job->in = in;
   job->out = out;
   job->n = n;
   job->chunk = chunk > 0 ? chunk : 1;
   job->next = 0;
   job->failed = 0;
-  job->helpers = 0;
-  if (helpers > {max_helpers}) helpers = {max_helpers};
-  while (job->helpers < helpers
-         && pthread_create(&job->thread[job->helpers], 0, {name}_helper, job) == 0) job->helpers++;
-  return job->helpers;
+  pthread_mutex_lock(&pool->mx);
+  pool->job = job;
+  pthread_cond_broadcast(&pool->wake);
+  pthread_mutex_unlock(&pool->mx);
 }}
 
-CASADI_SYMBOL_EXPORT int {name}_finish({name}_job* job) {{
-  int k;
+CASADI_SYMBOL_EXPORT int {name}_finish({name}_pool* pool, {name}_job* job) {{
   {name}_drain(job);
-  for (k = 0; k < job->helpers; ++k) pthread_join(job->thread[k], 0);
-  job->helpers = 0;
+  pthread_mutex_lock(&pool->mx);
+  if (pool->job == job) pool->job = 0;
+  while (pool->busy > 0) pthread_cond_wait(&pool->idle, &pool->mx);
+  pthread_mutex_unlock(&pool->mx);
   return job->failed;
 }}
 """
@@ -170,23 +221,70 @@ def _column_loop_source(fn: ca.Function) -> str | None:
 _DBL = ctypes.POINTER(ctypes.c_double)
 
 
-class ColumnJob:
-    """One batch being evaluated by a :class:`ColumnCaller` and its helper
-    threads; :meth:`finish` does the rows left and waits for the helpers."""
+def _close_pool(close, buf, pid: int) -> None:
+    """Stop and join a pool's helpers (not in a forked child: its helpers
+    were not forked with it)."""
+    if os.getpid() == pid:
+        close(buf)
 
-    def __init__(self, caller: "ColumnCaller", rows: np.ndarray, out: np.ndarray, chunk: int, helpers: int):
-        self._caller, self._rows, self._out = caller, rows, out          # kept alive until finish
-        self._buf = ctypes.create_string_buffer(caller._job_size)
-        self.helpers = caller._start(self._buf, rows.ctypes.data_as(_DBL), out.ctypes.data_as(_DBL),
-                                     rows.shape[0], chunk, helpers)
+
+class RowPool:
+    """Helper threads for the batches of one :class:`ColumnCaller` (started
+    now, stopped when the pool is collected or at exit). One batch at a
+    time: :meth:`start` waits for the previous batch to finish.
+
+    Args:
+        caller: the compiled function.
+        threads: helper threads (at most :data:`MAX_HELPERS`; fewer if the
+            system refuses one).
+    """
+
+    def __init__(self, caller: "ColumnCaller", threads: int):
+        self._caller = caller
+        self._buf = ctypes.create_string_buffer(caller._pool_size)
+        self._pid = os.getpid()
+        self.threads = int(caller._pool_open(self._buf, int(threads)))
+        self._lock = threading.Lock()
+        weakref.finalize(self, _close_pool, caller._pool_close, self._buf, self._pid)
+
+    def start(self, rows: np.ndarray, chunk: int = 4, out: np.ndarray | None = None) -> "ColumnJob":
+        """Post a batch to the helpers and return at once; the caller joins
+        in at :meth:`ColumnJob.finish`. In a forked child (whose helpers
+        were not forked with it) the batch is done at finish, by the caller
+        alone."""
+        z, out = self._caller._checked(rows, out)
+        return ColumnJob(self, z, out, chunk)
+
+
+class ColumnJob:
+    """One batch on a :class:`RowPool`; :meth:`finish` does the rows left
+    and waits for the helpers."""
+
+    def __init__(self, pool: RowPool, rows: np.ndarray, out: np.ndarray, chunk: int):
+        self._pool, self._rows, self._out = pool, rows, out          # kept alive until finish
+        caller = pool._caller
+        self._local = os.getpid() != pool._pid
         self._done = False
+        if not self._local:
+            pool._lock.acquire()
+            self._job = ctypes.create_string_buffer(caller._job_size)
+            caller._post(pool._buf, self._job, rows.ctypes.data_as(_DBL), out.ctypes.data_as(_DBL),
+                         rows.shape[0], chunk)
 
     def finish(self) -> np.ndarray:
         """The output rows, once every row is done."""
-        if not self._done:
-            self._done = True
-            if self._caller._finish(self._buf):
-                raise ArithmeticError(f"{self._caller.name}: the compiled function reported an error")
+        if self._done:
+            return self._out
+        self._done = True
+        caller = self._pool._caller
+        if self._local:
+            return caller(self._rows, self._out)
+        try:
+            failed = caller._finish(self._pool._buf, self._job)
+        finally:
+            self._pool._lock.release()
+        if failed:
+            raise ArithmeticError(f"{caller.name}: the compiled function reported an error")
         return self._out
 
 
@@ -203,13 +301,21 @@ class ColumnCaller:
     def __init__(self, library: Path, name: str, n_in: int, n_out: int):
         self.n_in, self.n_out, self.name = int(n_in), int(n_out), name
         lib = ctypes.CDLL(str(library))              # CDLL: the lock is released during calls
+        vp = ctypes.c_void_p
         self._columns = getattr(lib, f"{name}_columns")
         self._columns.argtypes = [_DBL, _DBL, ctypes.c_longlong]
-        self._start = getattr(lib, f"{name}_start")
-        self._start.argtypes = [ctypes.c_void_p, _DBL, _DBL, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_int]
+        self._pool_open = getattr(lib, f"{name}_pool_open")
+        self._pool_open.argtypes = [vp, ctypes.c_int]
+        self._pool_close = getattr(lib, f"{name}_pool_close")
+        self._pool_close.argtypes = [vp]
+        self._pool_close.restype = None
+        self._post = getattr(lib, f"{name}_post")
+        self._post.argtypes = [vp, vp, _DBL, _DBL, ctypes.c_longlong, ctypes.c_longlong]
+        self._post.restype = None
         self._finish = getattr(lib, f"{name}_finish")
-        self._finish.argtypes = [ctypes.c_void_p]
+        self._finish.argtypes = [vp, vp]
         self._job_size = int(getattr(lib, f"{name}_job_size")())
+        self._pool_size = int(getattr(lib, f"{name}_pool_size")())
         self._lib = lib
 
     def _checked(self, rows: np.ndarray, out: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -231,13 +337,9 @@ class ColumnCaller:
             raise ArithmeticError(f"{self.name}: the compiled function reported an error")
         return out
 
-    def start(self, rows: np.ndarray, helpers: int, chunk: int = 4, out: np.ndarray | None = None) -> ColumnJob:
-        """Start ``helpers`` threads (at most :data:`MAX_HELPERS`) on the
-        rows, ``chunk`` rows at a time, and return at once; the caller
-        joins in at :meth:`ColumnJob.finish`. If a thread cannot be
-        started, the caller does its share."""
-        z, out = self._checked(rows, out)
-        return ColumnJob(self, z, out, chunk, helpers)
+    def pool(self, threads: int) -> RowPool:
+        """A :class:`RowPool` of ``threads`` helper threads for this function."""
+        return RowPool(self, threads)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,6 +364,7 @@ class CompiledFunction:
     compile_time_s: float
     reason: str = ""
     columns: ColumnCaller | None = None
+
 
 
 @dataclasses.dataclass(frozen=True)

@@ -48,10 +48,12 @@ def test_row_loop_equals_casadi_on_every_row_with_any_helpers(tmp_path, helpers)
     rows = np.random.default_rng(2).normal(size=(23, 3))
     ref = np.asarray(f.map(23)(rows.T)).T
     np.testing.assert_array_equal(out.columns(rows), ref)
-    job = out.columns.start(rows, helpers, chunk=4)
-    assert job.helpers == helpers
-    np.testing.assert_array_equal(job.finish(), ref)
-    np.testing.assert_array_equal(job.finish(), ref)               # a second finish returns the same rows
+    pool = out.columns.pool(helpers)
+    assert pool.threads == helpers
+    for _ in range(3):                                             # the pool serves batch after batch
+        job = pool.start(rows, chunk=4)
+        np.testing.assert_array_equal(job.finish(), ref)
+        np.testing.assert_array_equal(job.finish(), ref)           # a second finish returns the same rows
     np.testing.assert_array_equal(out.columns(rows[:0]), np.zeros((0, 3)))
 
 

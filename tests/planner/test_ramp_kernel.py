@@ -1,5 +1,6 @@
 """planner.ramp_kernel: the compiled per-child rules of the ramp families
 against the numpy rules of PrimitiveLibrary (the reference)."""
+import copy
 import dataclasses
 
 import numpy as np
@@ -45,18 +46,20 @@ def _ramp_rows(lib, k):
 @needs_cc
 def test_kernel_poses_and_stray_are_the_numpy_rules(libs, manifold):
     """Poses: the same arithmetic, bit for bit; stray and chord to 1e-12 m;
-    the drivability verdict is the numpy rule's on every child."""
+    the drivability verdict with the compiled gap is the numpy rule's on
+    every child, and the gaps agree to rounding."""
     ref, _ = libs
-    cols = [int(np.rint(f * ref.M)) for f in ref.config.primitives.feasibility_check_fractions]
-    kernel = RampKernel(ref.vehicle, ref.surface, ref.dt, ref.M, ref.check_stride, cols, ref._input_grid, ref.Ts)
-    assert kernel.compiled.compiled
-    tol2 = ref.config.primitives.feasibility_tol_mps2 ** 2
+    kernel = RampKernel(ref.vehicle, ref.surface, ref.dt, ref.M, ref.check_stride, ref._input_grid)
+    assert all(c.compiled for c in kernel.compiled)
+    fast = copy.copy(ref)
+    fast.ramp_kernel = kernel
     n_rows = n_ok = 0
+    rng = np.random.default_rng(3)
     for k in _starts(manifold):
         V, B, R = _ramp_rows(ref, k)
         if len(V) == 0:
             continue
-        got = kernel.evaluate(V, B, R)
+        got = kernel.poses(V, B, R)
         X, Y, psi = ref._poses(V, B, R)
         ci = ref.check_idx
         np.testing.assert_array_equal(got.xc_m, X[:, ci])
@@ -66,7 +69,10 @@ def test_kernel_poses_and_stray_are_the_numpy_rules(libs, manifold):
         np.testing.assert_allclose(got.stray_m, stray, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.chord_m, chord, rtol=0, atol=1e-12)
         ok = ref.drivable(V, B, R)
-        np.testing.assert_array_equal(np.all(got.gap2 <= tol2, axis=1), ok)
+        np.testing.assert_array_equal(fast.drivable(V, B, R), ok)
+        v, b, r = V[:, 10], B[:, 10], R[:, 10]
+        nl, nt = rng.normal(0, 3, len(v)), rng.normal(0, 3, len(v))
+        np.testing.assert_allclose(kernel.gap2(v, b, r, nl, nt), ref._grid_gap2(v, b, r, nl, nt), rtol=1e-9, atol=1e-12)
         n_rows += len(V); n_ok += int(ok.sum())
     assert n_rows > 500 and 0 < n_ok < n_rows            # both verdicts occur
 
@@ -74,14 +80,15 @@ def test_kernel_poses_and_stray_are_the_numpy_rules(libs, manifold):
 @needs_cc
 def test_kernel_compiled_equals_its_virtual_machine(libs):
     ref, _ = libs
-    cols = [10, 30]
     kw = dict(vehicle=ref.vehicle, surface=ref.surface, dt_s=ref.dt, steps=ref.M, check_stride=ref.check_stride,
-              check_samples=cols, input_grid=ref._input_grid, duration_s=ref.Ts)
+              input_grid=ref._input_grid)
     V, B, R = _ramp_rows(ref, StartKey(10.0, -0.3, 0.6, 0.05, 0.4))
-    a = RampKernel(compiled=True, **kw).evaluate(V, B, R)
-    b = RampKernel(compiled=False, **kw).evaluate(V, B, R)
+    fast, vm = RampKernel(compiled=True, **kw), RampKernel(compiled=False, **kw)
+    a, b = fast.poses(V, B, R), vm.poses(V, B, R)
     for f in dataclasses.fields(a):
         np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name))
+    np.testing.assert_array_equal(fast.gap2(V[:, 5], B[:, 5], R[:, 5], V[:, 1], B[:, 2]),
+                                  vm.gap2(V[:, 5], B[:, 5], R[:, 5], V[:, 1], B[:, 2]))
 
 
 @needs_cc
@@ -100,9 +107,7 @@ def test_compiled_library_gives_the_reference_batches(libs, manifold):
         assert np.any(a.family == Family.TRANSIENT)
 
 
-def test_bad_check_samples_are_refused(vehicle, gravel):
+def test_a_check_stride_that_does_not_divide_the_steps_is_refused(vehicle, gravel):
     grid = (np.array([0.0]), np.array([0.0]))
-    with pytest.raises(ValueError, match="check samples"):
-        RampKernel(vehicle, gravel, 0.02, 40, 5, [41], grid, 0.8, compiled=False)
     with pytest.raises(ValueError, match="check_stride"):
-        RampKernel(vehicle, gravel, 0.02, 40, 7, [10], grid, 0.8, compiled=False)
+        RampKernel(vehicle, gravel, 0.02, 40, 7, grid, compiled=False)
