@@ -197,7 +197,7 @@ class TransientModel:
         z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
         samples = self._samples(z)
         self._one = ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
-        self._summary = self._summary_function(z, samples)
+        self._summary = self._summary_function()
         self._mapped: dict[int, ca.Function] = {1: self._one}
         self._summaries: dict[int, ca.Function] = {}
         if threads < 1:
@@ -213,24 +213,84 @@ class TransientModel:
         #: Helper threads of the compiled batches (None: serial, or no compiler).
         self._pool = self._columns.pool(self.threads - 1) if self._columns is not None and self.threads > 1 else None
 
-    def _summary_function(self, z: ca.SX, samples: list) -> ca.Function:
+    def _summary_function(self) -> ca.Function:
         """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
-        (v, beta, r), speed range, stray and chord."""
+        (v, beta, r), speed range, stray and chord.
+
+        Built for compact machine code: one RK4 step (with its Hermite
+        samples) is an ``SX`` function of its own, called once per step
+        from an ``MX`` function, and the summary of the samples is another.
+        The compiled library then holds each body once, instead of every
+        step written out, and runs about a fifth faster (its code stays in
+        the instruction cache). Every scalar operation is the one
+        :meth:`_samples` writes out, on the same operands: the same numbers
+        as :meth:`rollouts`, bit for bit (tested).
+        """
         S = StateIndex
-        checks = samples[self.check_stride::self.check_stride]
+        n_s = len(S)
+        q = self.substeps
+        h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
+        # One RK4 step: (x, k1, inputs) -> (x1, f1, samples in between), one
+        # function per distinct ramp weights (during the ramp; then one for the
+        # hold). The weights are numbers in the expressions, as in _samples,
+        # so the expressions simplify alike (delta0 + 1 (target - delta0) is
+        # the target itself, exactly).
+        x, k1 = ca.SX.sym("x", n_s), ca.SX.sym("k1", n_s)
+        u = ca.SX.sym("u", 4)                                    # delta0, lam0, delta_target, lam_target
+        rhs = lambda x_, w: self._rhs(x_, u[0] + w * (u[2] - u[0]), u[1] + w * (u[3] - u[1]))
+        steps: dict[tuple[float, float, float], ca.Function] = {}
+
+        def step_for(w_half: float, w_end: float, w_next: float) -> ca.Function:
+            key = (w_half, w_end, w_next)
+            if key not in steps:
+                k2 = rhs(x + (0.5 * h) * k1, w_half)
+                k3 = rhs(x + (0.5 * h) * k2, w_half)
+                k4 = rhs(x + h * k3, w_end)
+                x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                f1 = rhs(x1, w_next)                                 # the next step's first stage
+                mids = [hermite(x, k1, x1, f1, h, i / q) for i in range(1, q)]
+                steps[key] = ca.Function(f"transient_step{len(steps)}", [x, k1, u],
+                                         [x1, f1, ca.horzcat(*mids) if mids else ca.SX(n_s, 0)])
+            return steps[key]
+
+        first = ca.Function("transient_first", [x, u], [rhs(x, 0.0)])
+        # The summary of the samples (6 x (M+1)).
+        X = ca.SX.sym("samples", n_s, self.steps + 1)
+        cols = [X[:, j] for j in range(self.steps + 1)]
+        checks = cols[self.check_stride::self.check_stride]
         out = [c[i] for i in (S.X, S.Y, S.PSI) for c in checks]
-        end = samples[-1]
+        end = cols[-1]
         out += [end[S.V], end[S.BETA], end[S.R]]
-        v_all = [x[S.V] for x in samples]
-        v_lo, v_hi = v_all[0], v_all[0]
-        for v in v_all[1:]:
-            v_lo, v_hi = ca.fmin(v_lo, v), ca.fmax(v_hi, v)
-        stray, chord = stray_and_chord(samples, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
+        v_lo, v_hi = cols[0][S.V], cols[0][S.V]
+        for c in cols[1:]:
+            v_lo, v_hi = ca.fmin(v_lo, c[S.V]), ca.fmax(v_hi, c[S.V])
+        stray, chord = stray_and_chord(cols, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
         out += [v_lo, v_hi, stray, chord]
-        # Common subexpressions (the same operation on the same operands, such as
-        # sin(beta) in the slip angles and in the rigid-body sums) are computed
-        # once: the same values, about a fifth fewer transcendental calls.
-        return ca.Function("transient_summary", [z], [ca.cse(ca.vertcat(*out))], ["z"], ["summary"])
+        post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
+        # The rollout: the steps in a row, from the start.
+        z = ca.MX.sym("z", len(_ROLLOUT_INPUTS))
+        uz = ca.vertcat(z[3], z[4], z[5], z[6])
+        xm = ca.vertcat(0.0, 0.0, 0.0, z[0], z[1], z[2])          # the start: origin, heading 0, (v, beta, r)
+        km = first(xm, uz)
+        samples = [xm]
+        for j in range(n_rk):
+            t = j * h
+            step = step_for(min((t + 0.5 * h) / ramp_t, 1.0), min((t + h) / ramp_t, 1.0),
+                            min((j + 1) * h / ramp_t, 1.0))
+            xm, km, mid = step(xm, km, uz)
+            samples += [mid[:, i] for i in range(q - 1)] + [xm]
+        return ca.Function("transient_summary", [z], [post(ca.horzcat(*samples))], ["z"], ["summary"])
+
+    def _rhs(self, x, delta, lam):
+        """The model's state derivative (6,) at state ``x`` (6,) under ``(delta, lam)``."""
+        S = StateIndex
+        v = ca.fmax(x[S.V], self.vehicle.v_min_mps)         # the model needs v > 0; such children are dropped
+        dyn = dynamics(self.vehicle, self.surface, v, x[S.BETA], x[S.R], delta, lam)
+        xd, yd = kinematics(x[S.V], x[S.BETA], x[S.PSI])
+        out = [None] * len(S)
+        out[S.X], out[S.Y], out[S.PSI] = xd, yd, x[S.R]
+        out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
+        return ca.vertcat(*out)
 
     def _samples(self, z: ca.SX) -> list:
         """The symbolic rollout of one child: the (6,) states at every
@@ -251,14 +311,7 @@ class TransientModel:
 
         def rhs(t: float, x: ca.SX) -> ca.SX:
             w = min(t / ramp_t, 1.0)               # t is a number: the profile is known in advance
-            delta, lam = d0 + w * (dT - d0), l0 + w * (lT - l0)
-            v = ca.fmax(x[S.V], v_floor)           # the model needs v > 0; such children are dropped
-            dyn = dynamics(veh, sur, v, x[S.BETA], x[S.R], delta, lam)
-            xd, yd = kinematics(x[S.V], x[S.BETA], x[S.PSI])
-            out = [None] * len(S)
-            out[S.X], out[S.Y], out[S.PSI] = xd, yd, x[S.R]
-            out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
-            return ca.vertcat(*out)
+            return self._rhs(x, d0 + w * (dT - d0), l0 + w * (lT - l0))
 
         x0 = [None] * len(S)
         x0[S.X], x0[S.Y], x0[S.PSI], x0[S.V], x0[S.BETA], x0[S.R] = 0.0, 0.0, 0.0, v0, b0, r0
