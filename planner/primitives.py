@@ -445,13 +445,17 @@ class PrimitiveLibrary:
         if self.ramp_kernel is not None:
             rp = self.ramp_kernel.poses(V, B, R)                  # compiled: the same numbers as below
             xc, yc, pc, dev, chord = rp.xc_m, rp.yc_m, rp.psic_rad, rp.stray_m, rp.chord_m
+            cx, cy = rp.corner_x_m, rp.corner_y_m
         else:
             X, Y, psi = self._poses(V, B, R)
             dev, chord = self._between_checks(X, Y, psi)
             xc, yc, pc = X[:, ci], Y[:, ci], psi[:, ci]
+            cx, cy = (c.reshape(len(xc), 4 * len(ci)) for c in
+                      footprint_corners_xy(xc, yc, pc, self.vehicle.length_m, self.vehicle.width_m))
         # End states of the ramp families lie on the lattices already.
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
-                     lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord)
+                     lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord,
+                     corner_x_m=cx, corner_y_m=cy)
         tr = self._finish_transient(pending)
         if tr is not None:
             # The model's end states are snapped to the lattices, so that the
@@ -461,15 +465,13 @@ class PrimitiveLibrary:
             more = dict(family=np.full(len(tr.stray_m), Family.TRANSIENT, dtype=np.int8),
                         v_mps=snap(tr.v_end_mps, p.lattice_v_mps), beta_rad=snap(tr.beta_end_rad, p.lattice_beta_rad),
                         r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
-                        xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m)
+                        xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m,
+                        corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m)
             parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
         else:
             parts = {name: a.copy() for name, a in parts.items()}
         xc, yc, pc = parts["xc_m"], parts["yc_m"], parts["psic_rad"]
-        cx, cy = footprint_corners_xy(xc, yc, pc, self.vehicle.length_m, self.vehicle.width_m)   # (C, K, 4)
-        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(),
-                              corner_x_m=cx.reshape(len(xc), 4 * len(ci)), corner_y_m=cy.reshape(len(xc), 4 * len(ci)),
-                              **parts)
+        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(), **parts)
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the

@@ -38,7 +38,7 @@ import numpy as np
 from esm.common.compiled import CompiledFunction, compiled_function
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
-from planner.transient import stray_and_chord
+from planner.transient import check_corners, stray_and_chord
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +51,8 @@ class RampPoses:
         xc_m, yc_m, psic_rad: (C, K) pose at the road-check sub-steps, in the
             start's body frame.
         stray_m, chord_m: (C,) as :meth:`planner.primitives.PrimitiveLibrary._between_checks`.
+        corner_x_m, corner_y_m: (C, 4K) the footprint's corners at the
+            check sub-steps (as :class:`planner.primitives.PrimitiveBatch`).
     """
 
     xc_m: np.ndarray
@@ -58,6 +60,8 @@ class RampPoses:
     psic_rad: np.ndarray
     stray_m: np.ndarray
     chord_m: np.ndarray
+    corner_x_m: np.ndarray
+    corner_y_m: np.ndarray
 
 
 def _run(compiled: CompiledFunction | None, fn: ca.Function, maps: dict, rows: np.ndarray) -> np.ndarray:
@@ -119,7 +123,7 @@ class RampKernel:
 
     def _pose_function(self) -> ca.Function:
         """``(V, B, R)`` samples, 3 (M+1) -> ``(xc, yc, psic per check
-        sub-step, stray, chord)``: the trapezoid rule of
+        sub-step, stray, chord, corners at the checks)``: the trapezoid rule of
         :meth:`planner.primitives.PrimitiveLibrary._poses` and the stray rule."""
         n = self.steps + 1
         z = ca.SX.sym("z", 3 * n)
@@ -142,8 +146,9 @@ class RampKernel:
             s6 = [ca.SX(0.0)] * len(S)
             s6[S.X], s6[S.Y], s6[S.PSI] = X[j], Y[j], psi[j]
             samples.append(s6)
-        stray, chord = stray_and_chord(samples, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
-        out += [stray, chord]
+        veh = self.vehicle
+        stray, chord = stray_and_chord(samples, self.check_stride, veh.length_m, veh.width_m)
+        out += [stray, chord] + check_corners(samples, self.check_stride, veh.length_m, veh.width_m)
         return ca.Function("ramp_poses", [z], [ca.cse(ca.vertcat(*out))], ["z"], ["summary"])
 
     def gap2(self, v: np.ndarray, beta: np.ndarray, r: np.ndarray, need_long_mps2: np.ndarray,
@@ -161,4 +166,5 @@ class RampKernel:
         rows[:, :m], rows[:, m:2 * m], rows[:, 2 * m:] = V, B, R
         out = _run(self.compiled[1] if self.compiled else None, self._pose_fn, self._maps, rows)
         return RampPoses(xc_m=out[:, :K], yc_m=out[:, K:2 * K], psic_rad=out[:, 2 * K:3 * K],
-                         stray_m=out[:, 3 * K], chord_m=out[:, 3 * K + 1])
+                         stray_m=out[:, 3 * K], chord_m=out[:, 3 * K + 1], corner_x_m=out[:, 3 * K + 2:7 * K + 2],
+                         corner_y_m=out[:, 7 * K + 2:])

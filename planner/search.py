@@ -216,13 +216,16 @@ class Plan:
 _KEY_BITS = (5, 14, 9, 10, 9, 8, 8)
 
 
+_KEY_HALF = np.array([1 << (b - 1) for b in _KEY_BITS], dtype=np.int64)[:, None]
+_KEY_SHIFT = np.array([sum(_KEY_BITS[i + 1:]) for i in range(len(_KEY_BITS))], dtype=np.int64)[:, None]
+
+
 def _pack_cells(cols: list[np.ndarray]) -> np.ndarray:
-    """Pack integer cell indices (signed, clipped to their field) into one int64."""
-    key = np.zeros(len(cols[0]), dtype=np.int64)
-    for c, bits in zip(cols, _KEY_BITS):
-        half = 1 << (bits - 1)
-        key = (key << bits) | (np.clip(c, -half, half - 1) + half)
-    return key
+    """Pack integer cell indices (signed, clipped to their field) into one
+    int64: the fields side by side, the first in the highest bits (63 bits
+    in all, so the sum of the shifted fields never overflows)."""
+    c = np.minimum(np.maximum(np.array(cols, dtype=np.int64), -_KEY_HALF), _KEY_HALF - 1) + _KEY_HALF
+    return np.bitwise_or.reduce(c << _KEY_SHIFT, axis=0)
 
 
 class NodeStore:

@@ -79,6 +79,8 @@ class TransientSummaries:
         v_min_mps, v_max_mps: (C,) speed range over every output sample.
         stray_m, chord_m: (C,) as :meth:`planner.primitives.PrimitiveLibrary._between_checks`.
         delta_end_rad, lam_end: (C,) the held inputs (the targets).
+        corner_x_m, corner_y_m: (C, 4K) the footprint's corners at the
+            check sub-steps (as :class:`planner.primitives.PrimitiveBatch`).
     """
 
     xc_m: np.ndarray
@@ -93,6 +95,8 @@ class TransientSummaries:
     chord_m: np.ndarray
     delta_end_rad: np.ndarray
     lam_end: np.ndarray
+    corner_x_m: np.ndarray
+    corner_y_m: np.ndarray
 
 
 class PendingSummaries:
@@ -109,19 +113,36 @@ class PendingSummaries:
         return self._build(out)
 
 
-def stray_and_chord(samples: list, stride: int, length_m: float, width_m: float):
-    """Symbolic corner stray and longest chord of one child (the rule of
-    :meth:`planner.primitives.PrimitiveLibrary._between_checks`): ``samples``
-    are the (6,) states at every output step, checks every ``stride`` steps."""
+def corners_at(samples: list, length_m: float, width_m: float) -> list:
+    """Symbolic footprint corners of each sample (the (6,) states): per
+    sample, the four ``(x, y)`` in the order and the arithmetic of
+    :func:`planner.road.footprint.footprint_corners_xy`."""
     S = StateIndex
     offsets = list(zip(*(a.tolist() for a in corner_body_offsets(length_m, width_m))))
     corners = []
     for x in samples:
         c, s_ = ca.cos(x[S.PSI]), ca.sin(x[S.PSI])
         corners.append([(x[S.X] + a * c - b * s_, x[S.Y] + a * s_ + b * c) for a, b in offsets])
+    return corners
+
+
+def check_corners(samples: list, stride: int, length_m: float, width_m: float) -> list:
+    """The corners at the check samples (every ``stride``-th after the
+    first), flat: every x (check by check, corner by corner), then every y,
+    as a batch's ``corner_x_m``, ``corner_y_m`` rows."""
+    corners = corners_at(samples[stride::stride], length_m, width_m)
+    return [xy[0] for cs in corners for xy in cs] + [xy[1] for cs in corners for xy in cs]
+
+
+def stray_and_chord(samples: list, stride: int, length_m: float, width_m: float):
+    """Symbolic corner stray and longest chord of one child (the rule of
+    :meth:`planner.primitives.PrimitiveLibrary._between_checks`): ``samples``
+    are the (6,) states at every output step, checks every ``stride`` steps."""
+    corners = corners_at(samples, length_m, width_m)
+    n_corners = len(corners[0])
     stray, chord2 = ca.SX(0.0), ca.SX(0.0)
     for j0 in range(0, len(samples) - 1, stride):
-        for ic in range(len(offsets)):
+        for ic in range(n_corners):
             ax, ay = corners[j0][ic]
             ux, uy = corners[j0 + stride][ic][0] - ax, corners[j0 + stride][ic][1] - ay
             L2 = ux * ux + uy * uy
@@ -214,8 +235,9 @@ class TransientModel:
         self._pool = self._columns.pool(self.threads - 1) if self._columns is not None and self.threads > 1 else None
 
     def _summary_function(self) -> ca.Function:
-        """``z (7) -> (3K + 7,)``: check poses (x, y, psi per check), end
-        (v, beta, r), speed range, stray and chord.
+        """``z (7) -> (11K + 7,)``: check poses (x, y, psi per check), end
+        (v, beta, r), speed range, stray and chord, and the corners at the
+        checks (x, then y).
 
         Built for compact machine code: one RK4 step (with its Hermite
         samples) is an ``SX`` function of its own, called once per step
@@ -264,8 +286,9 @@ class TransientModel:
         v_lo, v_hi = cols[0][S.V], cols[0][S.V]
         for c in cols[1:]:
             v_lo, v_hi = ca.fmin(v_lo, c[S.V]), ca.fmax(v_hi, c[S.V])
-        stray, chord = stray_and_chord(cols, self.check_stride, self.vehicle.length_m, self.vehicle.width_m)
-        out += [v_lo, v_hi, stray, chord]
+        veh = self.vehicle
+        stray, chord = stray_and_chord(cols, self.check_stride, veh.length_m, veh.width_m)
+        out += [v_lo, v_hi, stray, chord] + check_corners(cols, self.check_stride, veh.length_m, veh.width_m)
         post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
         # The rollout: the steps in a row, from the start.
         z = ca.MX.sym("z", len(_ROLLOUT_INPUTS))
@@ -346,14 +369,15 @@ class TransientModel:
         dT = np.asarray(delta_target_rad, dtype=float)
         lT = np.asarray(lam_target, dtype=float)
         C, K = len(dT), self.steps // self.check_stride
-        n_out = 3 * K + 7
+        n_out = 3 * K + 7 + 8 * K
 
         def build(out: np.ndarray) -> TransientSummaries:          # out: (C, n_out), one child per row
             return TransientSummaries(
                 xc_m=out[:, :K], yc_m=out[:, K:2 * K], psic_rad=out[:, 2 * K:3 * K],
                 v_end_mps=out[:, 3 * K], beta_end_rad=out[:, 3 * K + 1], r_end_radps=out[:, 3 * K + 2],
                 v_min_mps=out[:, 3 * K + 3], v_max_mps=out[:, 3 * K + 4], stray_m=out[:, 3 * K + 5],
-                chord_m=out[:, 3 * K + 6], delta_end_rad=dT, lam_end=lT)
+                chord_m=out[:, 3 * K + 6], delta_end_rad=dT, lam_end=lT,
+                corner_x_m=out[:, 3 * K + 7:7 * K + 7], corner_y_m=out[:, 7 * K + 7:])
 
         if C == 0:
             return PendingSummaries(build, np.zeros((0, n_out)))
