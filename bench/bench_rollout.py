@@ -1,11 +1,17 @@
-"""The transient family's hot loop, one batch (46 children, 0.8 s) by three
-routes on the one model: numpy (esm.model's numpy face stepped by
-esm.simulate.rk4_step over the batch), CasADi's SX virtual machine, and the
-same SX function compiled to C (esm.common.compiled), serial and on two
-threads. The CasADi routes return the search's per-child summary. Prints
-the median of several repeats (CPU time; wall time for the threaded route)
-and the ratios to the serial compiled route, for the RK4 steps 0.02 s and
-0.04 s (the default; output samples Hermite interpolated).
+"""The hot loop of a cache miss, by route, on the one model.
+
+1. The transient family, one batch (46 children, 0.8 s): numpy (esm.model's
+   numpy face stepped by esm.simulate.rk4_step over the batch), CasADi's
+   virtual machine, and the same function compiled to C
+   (esm.common.compiled), serial and shared with a helper thread. The CasADi
+   routes return the search's per-child summary. For the RK4 steps 0.02 s
+   and 0.04 s (the default; output samples Hermite interpolated).
+2. The ramp families of a miss (ESM, straight, bicycle; from 40 starts on
+   the manifold): the numpy rules (drivability, poses, stray, corners) and
+   the compiled kernel (planner.ramp_kernel) inside the same rules.
+
+Prints the median of several repeats (CPU time; wall time for the threaded
+route) and the ratios to the compiled route.
 
     .venv/bin/python bench/bench_rollout.py [--repeats N]
 """
@@ -16,10 +22,14 @@ import time
 
 import numpy as np
 
+from esm.manifold import load_or_build
 from esm.model import StateIndex as S
 from esm.model import dynamics, kinematics
 from esm.params import load_surface, load_vehicle
 from esm.simulate import rk4_step
+from planner.config import load_planner_config
+from planner.primitives import PrimitiveLibrary, StartKey
+from planner.road.footprint import footprint_corners_xy
 from planner.transient import TransientModel, input_profile
 
 DT, STEPS, RAMP = 0.02, 40, 10
@@ -76,7 +86,7 @@ def main() -> None:
     x0[S.V], x0[S.BETA], x0[S.R] = start[:3]
     for q in (1, 2):
         tm = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=q, check_stride=5)
-        vm = tm._summary.map(C)
+        vm = tm._summary.map(C)                         # what runs without a compiler
         tm2 = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=q, check_stride=5, threads=2)
         Z = np.vstack([np.full((5, C), np.array(start)[:, None]), dT, lT])
         t_np = median_ms(lambda: numpy_rollout(veh, sur, x0, start[3], start[4], dT, lT, q * DT), args.repeats, 5)
@@ -85,9 +95,47 @@ def main() -> None:
         t_2 = median_ms(lambda: tm2.summaries(*start, dT, lT), args.repeats, 100, time.perf_counter)
         how = "compiled" if tm.compiled.compiled else f"NOT compiled ({tm.compiled.reason})"
         print(f"RK4 step {q * DT:.2f} s, {C} children: numpy {t_np:6.2f} ms ({t_np / t_c:4.1f} x), "
-              f"SX virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}), "
-              f"C on 2 threads {t_2:6.2f} ms wall ({t_2 / t_c:4.2f} x); the CasADi routes include the "
-              f"conversion to numpy")
+              f"CasADi virtual machine {t_vm:6.2f} ms ({t_vm / t_c:4.1f} x), C {t_c:6.2f} ms (1.0 x, {how}), "
+              f"C with a helper thread {t_2:6.2f} ms wall ({t_2 / t_c:4.2f} x); the CasADi routes include "
+              f"the conversion to numpy")
+    ramp_families(veh, sur, args.repeats)
+
+
+def ramp_families(veh, sur, repeats: int) -> None:
+    """Section 2: the ramp families' rules per miss, numpy against compiled."""
+    m = load_or_build(veh, sur)
+    cfg = load_planner_config()
+    ref = PrimitiveLibrary(m, veh, sur, cfg, compiled=False)
+    fast = PrimitiveLibrary(m, veh, sur, cfg, compiled=True, threads=1)
+    rng = np.random.default_rng(5)
+    idx = rng.choice(len(m.v_mps), 40, replace=False)
+    keys = [StartKey(float(m.v_mps[i]), float(m.beta_rad[i]), float(m.yaw_rate_radps[i]), float(m.delta_rad[i]),
+                     float(m.lam[i])) for i in idx]
+    samples = []
+    for k in keys:
+        fam, v1, b1, r1, d1, ls, l1 = ref._ramp_targets(k)
+        V, B, R, _, _ = ref._ramps(k, v1, b1, r1, d1, ls, l1)
+        samples.append((V, B, R))
+
+    def numpy_rules():
+        for V, B, R in samples:
+            ok = ref.drivable(V, B, R)
+            X, Y, psi = ref._poses(V[ok], B[ok], R[ok])
+            ref._between_checks(X, Y, psi)
+            ci = ref.check_idx
+            footprint_corners_xy(X[:, ci], Y[:, ci], psi[:, ci], veh.length_m, veh.width_m)
+
+    def compiled_rules():
+        for V, B, R in samples:
+            ok = fast.drivable(V, B, R)
+            fast.ramp_kernel.poses(V[ok], B[ok], R[ok])
+
+    n = len(samples)
+    t_np = median_ms(numpy_rules, repeats, 3) / n
+    t_c = median_ms(compiled_rules, repeats, 3) / n
+    rows = np.mean([len(V) for V, _, _ in samples])
+    print(f"ramp families, {n} starts ({rows:.0f} children each on average): numpy rules {t_np:.3f} ms a miss "
+          f"({t_np / t_c:.1f} x), compiled kernel {t_c:.3f} ms (1.0 x)")
 
 
 if __name__ == "__main__":
