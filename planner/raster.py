@@ -164,13 +164,14 @@ class RoadRaster:
                 log.warning("road raster: numpy for the footprint check (%s)", built.reason)
             else:
                 fn = ctypes.CDLL(str(built.library)).placed_min_edge
-                dbl, i64 = ctypes.POINTER(ctypes.c_double), ctypes.c_longlong
-                fn.argtypes = [dbl, dbl, i64, i64, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                               ctypes.c_double, dbl, ctypes.POINTER(i64), i64, i64, ctypes.c_double,
-                               ctypes.c_double, ctypes.c_double, i64, i64, ctypes.c_int, dbl]
+                i64 = ctypes.c_longlong
+                vp = ctypes.c_void_p                            # addresses of float64 / int64 arrays
+                fn.argtypes = [vp, vp, i64, i64, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                               ctypes.c_double, vp, vp, i64, i64, ctypes.c_double,
+                               ctypes.c_double, ctypes.c_double, i64, i64, ctypes.c_int, vp]
                 self._placed_c = fn
-                self._c_table = self._e.ctypes.data_as(dbl)
-                self._c_tiles = self._tile_base_flat.ctypes.data_as(ctypes.POINTER(i64))
+                self._c_table = self._e.ctypes.data                 # the arrays live as long as the raster
+                self._c_tiles = self._tile_base_flat.ctypes.data
         log.debug("road raster of %s: %d tiles of %.0f m, %d nodes", road.name, n, tile_m, n * size)
 
     def _locate(self, x: np.ndarray, y: np.ndarray):
@@ -222,15 +223,16 @@ class RoadRaster:
             return self.edge_distance(x0 + c0 * bx - s0 * by, y0 + s0 * bx + c0 * by).min(axis=1)
         bx = np.ascontiguousarray(bx, dtype=np.float64)
         by = np.ascontiguousarray(by, dtype=np.float64)
+        if bx.ndim != 2 or by.shape != bx.shape:
+            raise ValueError(f"bx and by must be (C, P) arrays of one shape, got {bx.shape} and {by.shape}")
         rows, cols = bx.shape
         out = np.empty(rows)
         if rows == 0:
             return out
-        dbl = ctypes.POINTER(ctypes.c_double)
-        self._placed_c(bx.ctypes.data_as(dbl), by.ctypes.data_as(dbl), rows, cols, x0, y0, c0, s0,
+        self._placed_c(bx.ctypes.data, by.ctypes.data, rows, cols, x0, y0, c0, s0,
                        self._c_table, self._c_tiles, self._ntx, self._nty, self._origin_x, self._origin_y,
                        self.cell_m, self.tile_cells, self._stride,
-                       -1 if self._shift is None else self._shift, out.ctypes.data_as(dbl))
+                       -1 if self._shift is None else self._shift, out.ctypes.data)
         return out
 
     def frenet(self, x, y):

@@ -219,7 +219,6 @@ def _column_loop_source(fn: ca.Function) -> str | None:
                                sz_iw=max(1, fn.sz_iw()), sz_w=max(1, fn.sz_w()))
 
 
-_DBL = ctypes.POINTER(ctypes.c_double)
 
 
 def _close_pool(close, buf, pid: int) -> None:
@@ -269,7 +268,7 @@ class ColumnJob:
         if not self._local:
             pool._lock.acquire()
             self._job = ctypes.create_string_buffer(caller._job_size)
-            caller._post(pool._buf, self._job, rows.ctypes.data_as(_DBL), out.ctypes.data_as(_DBL),
+            caller._post(pool._buf, self._job, rows.ctypes.data, out.ctypes.data,
                          rows.shape[0], chunk)
 
     def finish(self) -> np.ndarray:
@@ -304,14 +303,14 @@ class ColumnCaller:
         lib = ctypes.CDLL(str(library))              # CDLL: the lock is released during calls
         vp = ctypes.c_void_p
         self._columns = getattr(lib, f"{name}_columns")
-        self._columns.argtypes = [_DBL, _DBL, ctypes.c_longlong]
+        self._columns.argtypes = [vp, vp, ctypes.c_longlong]          # addresses of float64 arrays
         self._pool_open = getattr(lib, f"{name}_pool_open")
         self._pool_open.argtypes = [vp, ctypes.c_int]
         self._pool_close = getattr(lib, f"{name}_pool_close")
         self._pool_close.argtypes = [vp]
         self._pool_close.restype = None
         self._post = getattr(lib, f"{name}_post")
-        self._post.argtypes = [vp, vp, _DBL, _DBL, ctypes.c_longlong, ctypes.c_longlong]
+        self._post.argtypes = [vp, vp, vp, vp, ctypes.c_longlong, ctypes.c_longlong]
         self._post.restype = None
         self._finish = getattr(lib, f"{name}_finish")
         self._finish.argtypes = [vp, vp]
@@ -334,7 +333,7 @@ class ColumnCaller:
         """``rows`` (n, n_in), one input vector per row; returns (n, n_out),
         one output vector per row (into ``out`` if given), on this thread."""
         z, out = self._checked(rows, out)
-        if self._columns(z.ctypes.data_as(_DBL), out.ctypes.data_as(_DBL), z.shape[0]):
+        if self._columns(z.ctypes.data, out.ctypes.data, z.shape[0]):
             raise ArithmeticError(f"{self.name}: the compiled function reported an error")
         return out
 
