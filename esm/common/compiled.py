@@ -49,10 +49,10 @@ log = logging.getLogger(__name__)
 #: Flags of the compiler. -O1 runs these functions as fast as -O3 (measured
 #: on the transient rollouts) and compiles in less time; no fast-math, so the
 #: arithmetic stays IEEE and equal to the virtual machine's; no fused
-#: multiply-adds either, so each product is rounded as in numpy. -fno-plt
-#: calls the maths library directly (about 5 % faster on the transients,
-#: the same numbers). -pthread for the helper threads of the row loop.
-COMPILE_FLAGS = ("-O1", "-ffp-contract=off", "-fno-plt", "-fPIC", "-shared", "-pthread")
+#: multiply-adds either, so each product is rounded as in numpy (-O2, -O3,
+#: -fno-plt and -march=native were measured within 6 % of -O1). -pthread for
+#: the helper threads of the row loop.
+COMPILE_FLAGS = ("-O1", "-ffp-contract=off", "-fPIC", "-shared", "-pthread")
 
 
 def default_compiled_dir() -> Path:
