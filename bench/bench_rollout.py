@@ -30,7 +30,7 @@ from esm.simulate import rk4_step
 from planner.config import load_planner_config
 from planner.primitives import PrimitiveLibrary, StartKey
 from planner.road.footprint import footprint_corners_xy
-from planner.transient import TransientModel, input_profile
+from planner.transient import TransientModel
 
 DT, STEPS, RAMP = 0.02, 40, 10
 
