@@ -1,4 +1,7 @@
 """esm.common.compiled: a CasADi function compiled to C, cached, loaded back."""
+import gc
+import os
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -83,3 +86,43 @@ def test_compiled_library_is_cached_by_its_source(tmp_path):
     assert other.library != first.library
     broken = compiled_library("broken", "this is not C", cache_dir=tmp_path)
     assert broken.library is None and "compile failed" in broken.reason
+
+
+@pytest.mark.skipif(find_compiler() is None or not os.path.isdir("/proc/self/task"),
+                    reason="no C compiler, or no /proc to count threads")
+def test_pools_stop_their_helpers_when_collected(tmp_path):
+    """A pool's helper threads go with it: many pools made and dropped
+    leave no thread behind."""
+    out = compiled_function(_one_child(), cache_dir=tmp_path)
+    rows = np.random.default_rng(3).normal(size=(5, 3))
+    before = len(os.listdir("/proc/self/task"))
+    for _ in range(20):
+        pool = out.columns.pool(2)
+        assert len(os.listdir("/proc/self/task")) >= before + 2
+        pool.start(rows).finish()
+        del pool
+        gc.collect()
+    assert len(os.listdir("/proc/self/task")) == before
+
+
+@pytest.mark.skipif(find_compiler() is None or not hasattr(os, "fork"), reason="no C compiler, or no fork")
+def test_a_forked_child_does_its_batches_alone(tmp_path):
+    """The helpers are not forked with a process: in a child, a pool's batch
+    is done by the caller alone, with the same numbers."""
+    import multiprocessing
+    out = compiled_function(_one_child(), cache_dir=tmp_path)
+    pool = out.columns.pool(1)
+    rows = np.random.default_rng(4).normal(size=(9, 3))
+    ref = pool.start(rows).finish().copy()
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+
+    def child():
+        queue.put(pool.start(rows).finish())
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    got = queue.get(timeout=30)
+    proc.join(timeout=30)
+    assert proc.exitcode == 0
+    np.testing.assert_array_equal(got, ref)
