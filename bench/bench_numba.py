@@ -10,8 +10,9 @@ summary on one batch (the same numbers to 1e-9), then times both on that
 batch (46 children, serial, CPU time) and prints the medians, the ratio and
 numba's one-off compile time.
 
-numba is not a dependency of the project. To run this bench, install it
-beside the project, for example into a scratch folder:
+numba is not a dependency of the project; without it this bench says so and
+skips (so ``make bench`` goes on). To run it, install numba beside the
+project, for example into a scratch folder:
 
     .venv/bin/pip install --target /tmp/nbsite numba
     PYTHONPATH=/tmp/nbsite .venv/bin/python bench/bench_numba.py [--repeats N]
@@ -157,9 +158,9 @@ def main() -> None:
     args = ap.parse_args()
     try:
         import numba
-    except ImportError:
-        print("bench_numba: numba is not installed (see this file's docstring); nothing measured", file=sys.stderr)
-        raise SystemExit(2)
+    except ImportError:                     # optional: `make bench` goes on without it
+        print("bench_numba: skipped, numba is not installed (see bench/bench_numba.py to run it)")
+        return
     veh, sur = load_vehicle(), load_surface()
     tm = TransientModel(veh, sur, DT, STEPS, RAMP, compiled=True, substeps=SUBSTEPS, check_stride=STRIDE)
     if tm._columns is None:
