@@ -419,8 +419,32 @@ class PrimitiveLibrary:
         """All children of ``k``: end states, check sub-steps, strays."""
         cfg = self.config
         # The transient rollouts start first: with threads they run on helper
-        # threads while the ramp families below are computed here.
+        # threads while the ramp families are computed here. They are always
+        # finished, so no helper works on a batch that is gone.
         pending = self._start_transient(k)
+        try:
+            parts = self._ramp_parts(k)
+        finally:
+            tr = self._finish_transient(pending)
+        if tr is not None:
+            # The model's end states are snapped to the lattices, so that the
+            # children of a transient child share starts (and the cache).
+            p = cfg.primitives
+            snap = lambda a, q: np.rint(a / q) * q
+            more = dict(family=np.full(len(tr.stray_m), Family.TRANSIENT, dtype=np.int8),
+                        v_mps=snap(tr.v_end_mps, p.lattice_v_mps), beta_rad=snap(tr.beta_end_rad, p.lattice_beta_rad),
+                        r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
+                        xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m,
+                        corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m)
+            parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
+        else:
+            parts = {name: a.copy() for name, a in parts.items()}
+        xc, yc, pc = parts["xc_m"], parts["yc_m"], parts["psic_rad"]
+        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(), **parts)
+
+    def _ramp_parts(self, k: StartKey) -> dict:
+        """The ramp families' children of ``k`` (ESM, straight, bicycle) that
+        pass the drivability check: the :class:`PrimitiveBatch` fields."""
         fam, v1, b1, r1, d1, ls, l1 = self._ramp_targets(k)
         V, B, R, Dl, Lm = self._ramps(k, v1, b1, r1, d1, ls, l1)
         bike = self._bicycle(k)
@@ -456,22 +480,7 @@ class PrimitiveLibrary:
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
                      lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord,
                      corner_x_m=cx, corner_y_m=cy)
-        tr = self._finish_transient(pending)
-        if tr is not None:
-            # The model's end states are snapped to the lattices, so that the
-            # children of a transient child share starts (and the cache).
-            p = cfg.primitives
-            snap = lambda a, q: np.rint(a / q) * q
-            more = dict(family=np.full(len(tr.stray_m), Family.TRANSIENT, dtype=np.int8),
-                        v_mps=snap(tr.v_end_mps, p.lattice_v_mps), beta_rad=snap(tr.beta_end_rad, p.lattice_beta_rad),
-                        r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
-                        xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m,
-                        corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m)
-            parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
-        else:
-            parts = {name: a.copy() for name, a in parts.items()}
-        xc, yc, pc = parts["xc_m"], parts["yc_m"], parts["psic_rad"]
-        return PrimitiveBatch(x_m=xc[:, -1].copy(), y_m=yc[:, -1].copy(), psi_rad=pc[:, -1].copy(), **parts)
+        return parts
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the

@@ -219,8 +219,6 @@ def _column_loop_source(fn: ca.Function) -> str | None:
                                sz_iw=max(1, fn.sz_iw()), sz_w=max(1, fn.sz_w()))
 
 
-
-
 def _close_pool(close, buf, pid: int) -> None:
     """Stop and join a pool's helpers (not in a forked child: its helpers
     were not forked with it)."""
@@ -364,7 +362,6 @@ class CompiledFunction:
     compile_time_s: float
     reason: str = ""
     columns: ColumnCaller | None = None
-
 
 
 @dataclasses.dataclass(frozen=True)
