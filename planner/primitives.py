@@ -231,6 +231,7 @@ class PrimitiveLibrary:
         if compiled:
             self.ramp_kernel = RampKernel(vehicle, surface, self.dt, self.M, self.check_stride, self._input_grid)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
+        self._fine_cache: dict[tuple[StartKey, int], FineSamples] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
         self.cache_misses = 0
@@ -576,8 +577,23 @@ class PrimitiveLibrary:
         Only that child is recomputed, from what its batch row holds (family,
         end state, end inputs): the same arithmetic as in the batch, so the
         samples at the check sub-steps and the end agree with the batch.
+        Cached like the batches (a receding plan asks for its primitives again
+        in the next cycles); the arrays are read-only.
         """
         b = self.batch(k)
+        hit = self._fine_cache.get((k, index))
+        if hit is not None:
+            return hit
+        if len(self._fine_cache) >= self._max_cache:
+            self._fine_cache.clear()
+        fs = self._fine(k, index, b)
+        for a in dataclasses.astuple(fs):
+            a.flags.writeable = False
+        self._fine_cache[(k, index)] = fs
+        return fs
+
+    def _fine(self, k: StartKey, index: int, b: PrimitiveBatch) -> FineSamples:
+        """:meth:`fine`, computed."""
         fam = Family(int(b.family[index]))
         one = lambda a: np.array([a[index]])
         if fam == Family.TRANSIENT:

@@ -82,3 +82,15 @@ def test_batch_is_cached_and_fine_samples_agree(lib):
         assert fs.x_m[-1] == b1.x_m[i] and fs.y_m[-1] == b1.y_m[i] and fs.psi_rad[-1] == b1.psi_rad[i]
         assert fs.x_m[lib.check_idx[0]] == b1.xc_m[i, 0]
         assert fs.v_mps[0] == 12.0
+
+
+def test_fine_samples_are_cached_and_read_only(lib):
+    """A plan asks for its primitives again in the next cycles: the fine
+    samples are computed once per (start, child) and cannot be changed."""
+    k = StartKey(11.0, 0.0, 0.0, 0.0, 0.0)
+    b = lib.batch(k)
+    i = int(np.flatnonzero(b.family == Family.STRAIGHT)[0])
+    first = lib.fine(k, i)
+    assert lib.fine(k, i) is first
+    with pytest.raises(ValueError):
+        first.v_mps[0] = 0.0
