@@ -587,8 +587,8 @@ class PrimitiveLibrary:
         if len(self._fine_cache) >= self._max_cache:
             self._fine_cache.clear()
         fs = self._fine(k, index, b)
-        for a in dataclasses.astuple(fs):
-            a.flags.writeable = False
+        for f in dataclasses.fields(fs):
+            getattr(fs, f.name).flags.writeable = False
         self._fine_cache[(k, index)] = fs
         return fs
 
