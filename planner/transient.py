@@ -20,11 +20,11 @@ whole box, not a pattern around the start, is what makes flips reachable in
 one primitive: the interesting inputs for leaving a drift (counter-steer
 released, slip dropped) lie far from the drift's own inputs.
 
-The rollout is one CasADi ``SX`` function built from :mod:`esm.model`'s
-symbolic face (the same definition the ESM and the OCP use), mapped over the
-batch of targets, so one call integrates every child. For the search, the
-one-child function returns only a summary (check poses, end, speed range,
-corner stray); it is compiled to C once (:mod:`esm.common.compiled`, cached
+The rollout of one child is a CasADi function of RK4 steps built from
+:mod:`esm.model`'s symbolic face (the same definition the ESM and the OCP
+use), mapped over the batch of targets for the fine samples. For the search,
+a second function on the same steps returns only a summary (check poses,
+end, speed range, corner stray, corners); it is compiled to C once (:mod:`esm.common.compiled`, cached
 on disk, built with the planner, never inside a planning cycle) and run over
 the batch by the library's C row loop. The compiled library does the
 virtual machine's arithmetic, bit for bit. With ``threads > 1`` that loop's
@@ -215,10 +215,7 @@ class TransientModel:
         self.check_stride = int(check_stride) if check_stride is not None else self.steps
         if self.check_stride < 1 or self.steps % self.check_stride:
             raise ValueError(f"check_stride must divide steps ({steps}), got {check_stride}")
-        z = ca.SX.sym("z", len(_ROLLOUT_INPUTS))
-        samples = self._samples(z)
-        self._one = ca.Function("transient_rollout", [z], [ca.horzcat(*samples)], ["z"], ["states"])
-        self._summary = self._summary_function()
+        self._one, self._summary = self._functions()
         self._mapped: dict[int, ca.Function] = {1: self._one}
         self._summaries: dict[int, ca.Function] = {}
         if threads < 1:
@@ -234,19 +231,26 @@ class TransientModel:
         #: Helper threads of the compiled batches (None: serial, or no compiler).
         self._pool = self._columns.pool(self.threads - 1) if self._columns is not None and self.threads > 1 else None
 
-    def _summary_function(self) -> ca.Function:
-        """``z (7) -> (11K + 7,)``: check poses (x, y, psi per check), end
-        (v, beta, r), speed range, stray and chord, and the corners at the
-        checks (x, then y).
+    def _functions(self) -> tuple[ca.Function, ca.Function]:
+        """The rollout of one child, ``z (7) -> states (6, M+1)`` at every
+        output step, and its summary for the search, ``z (7) -> (11K + 7,)``:
+        check poses (x, y, psi per check), end (v, beta, r), speed range,
+        stray and chord, and the corners at the checks (x, then y).
+
+        RK4 steps of ``substeps`` output steps; between two RK4 nodes the
+        output samples come from the cubic Hermite interpolant of the states
+        and their derivatives at the nodes (fourth-order accurate, as the
+        steps are; the derivative at a node is the next step's first stage,
+        so the samples cost one extra model call per primitive).
 
         Built for compact machine code: one RK4 step (with its Hermite
         samples) is an ``SX`` function of its own, called once per step
         from an ``MX`` function, and the summary of the samples is another.
-        The compiled library then holds each body once, instead of every
-        step written out, and runs about a fifth faster (its code stays in
-        the instruction cache). Every scalar operation is the one
-        :meth:`_samples` writes out, on the same operands: the same numbers
-        as :meth:`rollouts`, bit for bit (tested).
+        The compiled library then holds each step's body once per ramp
+        weight instead of once per step, so the main thread's share of a
+        batch does not run with a cold instruction cache. Both functions
+        are built on the same steps, so the summary holds the rollout's
+        numbers, bit for bit.
         """
         S = StateIndex
         n_s = len(S)
@@ -254,9 +258,9 @@ class TransientModel:
         h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
         # One RK4 step: (x, k1, inputs) -> (x1, f1, samples in between), one
         # function per distinct ramp weights (during the ramp; then one for the
-        # hold). The weights are numbers in the expressions, as in _samples,
-        # so the expressions simplify alike (delta0 + 1 (target - delta0) is
-        # the target itself, exactly).
+        # hold). The weights are numbers in the expressions, so the hold's
+        # input is the target itself, exactly (delta0 + 1 (target - delta0)
+        # simplifies to it).
         x, k1 = ca.SX.sym("x", n_s), ca.SX.sym("k1", n_s)
         u = ca.SX.sym("u", 4)                                    # delta0, lam0, delta_target, lam_target
         rhs = lambda x_, w: self._rhs(x_, u[0] + w * (u[2] - u[0]), u[1] + w * (u[3] - u[1]))
@@ -302,7 +306,9 @@ class TransientModel:
                             min((j + 1) * h / ramp_t, 1.0))
             xm, km, mid = step(xm, km, uz)
             samples += [mid[:, i] for i in range(q - 1)] + [xm]
-        return ca.Function("transient_summary", [z], [post(ca.horzcat(*samples))], ["z"], ["summary"])
+        states = ca.horzcat(*samples)
+        return (ca.Function("transient_rollout", [z], [states], ["z"], ["states"]),
+                ca.Function("transient_summary", [z], [post(states)], ["z"], ["summary"]))
 
     def _rhs(self, x, delta, lam):
         """The model's state derivative (6,) at state ``x`` (6,) under ``(delta, lam)``."""
@@ -314,45 +320,6 @@ class TransientModel:
         out[S.X], out[S.Y], out[S.PSI] = xd, yd, x[S.R]
         out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
         return ca.vertcat(*out)
-
-    def _samples(self, z: ca.SX) -> list:
-        """The symbolic rollout of one child: the (6,) states at every
-        output step, from ``z`` (the start and the ramp's target).
-
-        RK4 steps of ``substeps`` output steps; between two RK4 nodes the
-        output samples come from the cubic Hermite interpolant of the states
-        and their derivatives at the nodes (fourth-order accurate, as the
-        steps are; the derivative at a node is the next step's first stage,
-        so the samples cost one extra model call per primitive).
-        """
-        veh, sur = self.vehicle, self.surface
-        v0, b0, r0, d0, l0, dT, lT = (z[i] for i in range(len(_ROLLOUT_INPUTS)))
-        q = self.substeps
-        h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
-        S = StateIndex
-        v_floor = veh.v_min_mps
-
-        def rhs(t: float, x: ca.SX) -> ca.SX:
-            w = min(t / ramp_t, 1.0)               # t is a number: the profile is known in advance
-            return self._rhs(x, d0 + w * (dT - d0), l0 + w * (lT - l0))
-
-        x0 = [None] * len(S)
-        x0[S.X], x0[S.Y], x0[S.PSI], x0[S.V], x0[S.BETA], x0[S.R] = 0.0, 0.0, 0.0, v0, b0, r0
-        x = ca.vertcat(*x0)
-        samples = [x]
-        k1 = rhs(0.0, x)
-        for j in range(n_rk):
-            t = j * h
-            k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1)
-            k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2)
-            k4 = rhs(t + h, x + h * k3)
-            x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            f1 = rhs((j + 1) * h, x1)                       # the next step's first stage
-            for i in range(1, q):
-                samples.append(hermite(x, k1, x1, f1, h, i / q))
-            samples.append(x1)
-            x, k1 = x1, f1
-        return samples
 
     def _inputs_matrix(self, v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT) -> np.ndarray:
         Z = np.empty((len(_ROLLOUT_INPUTS), len(dT)))
