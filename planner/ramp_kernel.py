@@ -30,7 +30,6 @@ verdicts agree).
 from __future__ import annotations
 
 import dataclasses
-import logging
 
 import casadi as ca
 import numpy as np
@@ -39,8 +38,6 @@ from esm.common.compiled import CompiledFunction, compiled_function
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
 from planner.transient import check_corners, stray_and_chord
-
-log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
