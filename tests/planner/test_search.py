@@ -178,3 +178,25 @@ def test_terminal_overspeed_cost_known_answer(setup):
     v = np.array([0.5 * v_env, 0.8 * v_env + 2.0])            # below the share; 2 m/s above it
     cost = p.terminal_cost_m(s, np.zeros(2), v, np.zeros(2), np.zeros(2))
     assert cost == pytest.approx([0.0, 3.0 * 4.0], abs=1e-9)
+
+
+def test_a_tighter_envelope_closes_fewer_nodes(setup):
+    """The shipped fast_planning variant (0.6 of the usable width in the
+    envelope's corner radius) plans the U-turn's first cycle with about half
+    the expansions and batch computations of the default (174 and 175, 93 and
+    94 measured), reaching the horizon on the road with about the same progress."""
+    from planner.config import DEFAULT_CONFIG_PATH
+    veh, sur, m, cfg = setup
+    road = load_road("uturn")
+    st = start_state(road, 12.0)
+    plans = {}
+    for name, c in (("default", cfg), ("fast", load_planner_config(DEFAULT_CONFIG_PATH.parent / "fast_planning.yaml"))):
+        plans[name] = Planner(m, road, veh, sur, c).plan(st)
+    d, f = plans["default"], plans["fast"]
+    assert (d.stats.nodes_expanded, d.stats.cache_misses) == (174, 175)
+    assert (f.stats.nodes_expanded, f.stats.cache_misses) == (93, 94)
+    for p in (d, f):
+        assert p.depth == cfg.timing.horizon_primitives and p.stats.stop_reason == "horizon"
+        assert road.footprint_on_road(p.states[:, S.X], p.states[:, S.Y], p.states[:, S.PSI], veh.length_m,
+                                      veh.width_m, s_hint=road.wrap_s(p.s_m)).all()
+    assert f.s_m[-1] == pytest.approx(d.s_m[-1], abs=2.0)
