@@ -186,8 +186,8 @@ class CostsConfig:
     prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road "
                                           "edge before reaching it")
     lateral_accel_share: float = field(float, "", positive=True, high=2.0,
-                                       doc="share of the ESM's largest steady lateral acceleration assumed by "
-                                           "the lateral viability check")
+                                       doc="share of the tyres' friction limit D g assumed by the lateral "
+                                           "viability check (1 = the physical bound)")
     prune_overspeed: bool = field(bool, doc="drop children above the braking envelope; needs the envelope")
     w_overspeed_m_per_mps: float = field(float, "m/(m/s)", low=0.0,
                                          doc="cost-to-go per m/s a node is above the braking envelope at its "

@@ -436,9 +436,10 @@ class Planner:
         #: Inverse cell sizes of (s, d, psi, v, beta, r).
         self._inv_cell = np.array([1.0 / grid.cell_s_m, 1.0 / grid.cell_d_m, 1.0 / grid.cell_psi_rad,
                                    1.0 / grid.cell_v_mps, 1.0 / grid.cell_beta_rad, 1.0 / grid.cell_r_radps])
-        #: Largest steady lateral acceleration of the ESM [m/s^2], times the config share.
-        self.lateral_accel_mps2 = costs.lateral_accel_share * float(
-            np.max(manifold.v_mps * np.abs(manifold.yaw_rate_radps)))
+        #: The tyres' friction limit D g [m/s^2], times the config share: the
+        #: largest acceleration any motion of the car has (the Magic Formula
+        #: peaks at D, and the axle loads add up to m g).
+        self.lateral_accel_mps2 = costs.lateral_accel_share * surface.D * vehicle.gravity_mps2
 
     # ------------------------------------------------------------ costs
 
@@ -603,12 +604,16 @@ class Planner:
 
         With ``u = v sin(course - theta(s))`` the lateral speed (positive
         towards the left edge), ``D`` the room between the footprint and that
-        edge, and ``a`` the largest steady lateral acceleration of the ESM,
-        the car needs ``u^2 <= 2 D (a + kappa v^2)`` towards the left edge and
-        ``u^2 <= 2 D (a - kappa v^2)`` towards the right one (the road's
-        own curvature ``kappa`` helps on the inside and costs on the outside).
-        A child that fails is as good as off the road: it is dropped like a
-        collision.
+        edge, and ``a`` the tyres' friction limit ``D_MF g`` (times
+        ``costs.lateral_accel_share``), the car needs ``u^2 <= 2 D (a + kappa
+        v^2)`` towards the left edge and ``u^2 <= 2 D (a - kappa v^2)``
+        towards the right one (the road's own curvature ``kappa`` helps on
+        the inside and costs on the outside). A child that fails is as good
+        as off the road: it is dropped like a collision. With the share at 1
+        the bound is physical: no transient turns harder than the friction
+        allows. (The ESM's largest steady lateral acceleration is lower,
+        4.23 m/s^2 against 5.89 on gravel: transients exceed it, so it would
+        drop children that can still turn away.)
         """
         road = self.road
         sw = road.wrap_s(s_m)

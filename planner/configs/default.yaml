@@ -71,8 +71,8 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   envelope_window_m: 20.0      # [m] window of the curvature average of the envelope
   envelope_width_share: 1.0    # [-] share of the usable width (road - car) added to the corner radius
   envelope_beta_max_rad: 1.0   # [rad] corner speeds of the envelope from equilibria with |beta| up to this
-  prune_lateral: false         # drop children that cannot turn away from the nearer edge in time (off: it cost more than it saved in our runs)
-  lateral_accel_share: 1.0     # [-] share of the ESM's largest steady lateral acceleration for that check
+  prune_lateral: true          # drop children that cannot turn away from the nearer edge in time (at the friction limit)
+  lateral_accel_share: 1.0     # [-] share of the tyres' friction limit D g for that check (1 = the physical bound)
   prune_overspeed: true        # drop children above the braking envelope (needs heuristic_envelope)
   w_overspeed_m_per_mps: 10.0  # [m/(m/s)] per m/s above the braking envelope at the node (0 = off)
   w_dv_m_per_mps2: 0.0         # [m/(m/s)^2] per squared speed change of a primitive (0 = off)

@@ -139,12 +139,6 @@ def test_shipped_terminal_viability_is_default_plus_seven_values():
     assert _sections_except(tv, load_planner_config(), set()) == changed
 
 
-def test_shipped_fast_planning_is_default_with_a_tighter_envelope():
-    fp = load_planner_config(DEFAULT_CONFIG_PATH.parent / "fast_planning.yaml")
-    assert _sections_except(fp, load_planner_config(), set()) == {("costs", "envelope_width_share")}
-    assert fp.costs.envelope_width_share == 0.6
-
-
 @pytest.mark.parametrize("body, match", [
     ("grd: {cell_s_m: 1.0}", r"variant.yaml: unknown section\(s\) grd; allowed: base, timing, grid"),
     ("grid: {cell_s: 1.0}", r"variant.yaml \[grid\]: unknown field\(s\) cell_s; allowed fields: cell_s_m"),

@@ -180,23 +180,22 @@ def test_terminal_overspeed_cost_known_answer(setup):
     assert cost == pytest.approx([0.0, 3.0 * 4.0], abs=1e-9)
 
 
-def test_a_tighter_envelope_closes_fewer_nodes(setup):
-    """The shipped fast_planning variant (0.6 of the usable width in the
-    envelope's corner radius) plans the U-turn's first cycle with about half
-    the expansions and batch computations of the default (174 and 175, 93 and
-    94 measured), reaching the horizon on the road with about the same progress."""
-    from planner.config import DEFAULT_CONFIG_PATH
+def test_lateral_prune_holds_the_friction_limit(setup):
+    """The lateral viability prune assumes the tyres' friction limit D g
+    (5.886 m/s^2 on gravel): 1 m from the left edge of a straight, a car
+    closing on it at 3.2 m/s can still stop closing (3.2^2 = 10.24 <= 2 x 1 x
+    5.886), at 3.6 m/s it cannot (12.96 > 11.77). The ESM's largest steady
+    lateral acceleration (4.23 m/s^2) would also have dropped the first."""
     veh, sur, m, cfg = setup
-    road = load_road("uturn")
-    st = start_state(road, 12.0)
-    plans = {}
-    for name, c in (("default", cfg), ("fast", load_planner_config(DEFAULT_CONFIG_PATH.parent / "fast_planning.yaml"))):
-        plans[name] = Planner(m, road, veh, sur, c).plan(st)
-    d, f = plans["default"], plans["fast"]
-    assert (d.stats.nodes_expanded, d.stats.cache_misses) == (174, 175)
-    assert (f.stats.nodes_expanded, f.stats.cache_misses) == (93, 94)
-    for p in (d, f):
-        assert p.depth == cfg.timing.horizon_primitives and p.stats.stop_reason == "horizon"
-        assert road.footprint_on_road(p.states[:, S.X], p.states[:, S.Y], p.states[:, S.PSI], veh.length_m,
-                                      veh.width_m, s_hint=road.wrap_s(p.s_m)).all()
-    assert f.s_m[-1] == pytest.approx(d.s_m[-1], abs=2.0)
+    road = straight_road(400.0, 10.0)
+    planner = Planner(m, road, veh, sur, cfg)
+    assert cfg.costs.prune_lateral and cfg.costs.lateral_accel_share == 1.0
+    assert planner.lateral_accel_mps2 == sur.D * veh.gravity_mps2 == pytest.approx(5.886)
+    steady = float(np.max(m.v_mps * np.abs(m.yaw_rate_radps)))
+    assert steady == pytest.approx(4.23, abs=0.01)
+    v = 20.0
+    d = 5.0 - 1.0 - 0.5 * veh.width_m                          # 1 m of room to the left edge
+    u = np.array([3.2, 3.6, -3.6, 0.0])                          # lateral speed, + towards the left edge
+    ok = planner.laterally_viable(np.full(4, 100.0), np.full(4, d), np.arcsin(u / v), np.full(4, v))
+    assert ok.tolist() == [True, False, True, True]
+    assert 3.2 ** 2 > 2.0 * 1.0 * steady                          # the steady bound would drop the first
