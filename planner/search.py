@@ -610,10 +610,12 @@ class Planner:
         towards the right one (the road's own curvature ``kappa`` helps on
         the inside and costs on the outside). A child that fails is as good
         as off the road: it is dropped like a collision. With the share at 1
-        the bound is physical: no transient turns harder than the friction
-        allows. (The ESM's largest steady lateral acceleration is lower,
-        4.23 m/s^2 against 5.89 on gravel: transients exceed it, so it would
-        drop children that can still turn away.)
+        the acceleration is physical: no transient turns harder than the
+        friction allows. (The ESM's largest steady lateral acceleration is
+        lower, 4.23 m/s^2 against 5.89 on gravel: transients exceed it, so it
+        would drop children that can still turn away.) The rule holds the
+        speed: braking, which lowers the lateral acceleration a bend needs,
+        is not counted, so a dropped child might still have been saved.
         """
         road = self.road
         sw = road.wrap_s(s_m)
