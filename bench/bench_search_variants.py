@@ -18,7 +18,6 @@ narrower corner-speed envelope (0.8 and 0.6 of the usable width).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -41,27 +40,10 @@ DEFAULT_VARIANTS = ("costs.heuristic_weight=2.0", "costs.heuristic_weight=3.0",
                     "costs.envelope_width_share=0.8", "costs.envelope_width_share=0.6")
 
 
-def _typed(spec: str, key: str, current, value):
-    """``value`` as the type of the field's ``current`` value, or ConfigError."""
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if isinstance(current, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(current, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(current, float):
-        ok, value = number, float(value) if number else value
-    elif isinstance(current, tuple):
-        ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        value = tuple(float(v) for v in value) if ok else value
-    else:
-        ok = isinstance(value, type(current))
-    if not ok:
-        raise ConfigError(f"--set {spec!r}: {key} must be like {current!r}, got {value!r}")
-    return value
-
-
 def variant(base: PlannerConfig, spec: str) -> PlannerConfig:
-    """``base`` with the assignments of ``spec`` (``section.field=value,...``).
+    """``base`` with the assignments of ``spec`` (``section.field=value,...``,
+    values in YAML), checked like a variant file
+    (:meth:`planner.config.PlannerConfig.overridden`).
 
     Raises:
         ConfigError: a malformed assignment, an unknown section or field, or a bad value.
@@ -69,18 +51,11 @@ def variant(base: PlannerConfig, spec: str) -> PlannerConfig:
     changes: dict[str, dict] = {}
     for item in spec.split(","):
         key, sep, raw = item.partition("=")
-        key = key.strip()
-        section, dot, name = key.partition(".")
+        section, dot, name = key.strip().partition(".")
         if not sep or not dot:
             raise ConfigError(f"--set {spec!r}: expected section.field=value, got {item!r}")
-        if section not in base.sections():
-            raise ConfigError(f"--set {spec!r}: unknown section {section!r}; allowed: {', '.join(base.sections())}")
-        names = [f.name for f in dataclasses.fields(getattr(base, section))]
-        if name not in names:
-            raise ConfigError(f"--set {spec!r}: unknown field {key!r}; allowed: {', '.join(names)}")
-        value = _typed(spec, key, getattr(getattr(base, section), name), yaml.safe_load(raw))
-        changes.setdefault(section, {})[name] = value
-    return base.replace(**changes)
+        changes.setdefault(section, {})[name] = yaml.safe_load(raw)
+    return base.overridden(f"--set {spec!r}", changes)
 
 
 def drive_once(manifold, road, vehicle, surface, cfg) -> dict:

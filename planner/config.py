@@ -306,6 +306,26 @@ class PlannerConfig:
         new.validate("PlannerConfig.replace")
         return new
 
+    def overridden(self, where: str, changes: Mapping[str, Mapping[str, Any]]) -> "PlannerConfig":
+        """A copy with ``changes`` (``{section: {field: value}}``, values as
+        YAML gives them) checked by the rules of a variant file: unknown
+        sections and fields, wrong types and out-of-range values are errors
+        naming ``where``, the section and the field; lists become tuples.
+
+        Raises:
+            ConfigError: as for a variant file.
+        """
+        sections = self.sections()
+        unknown = sorted(map(str, set(changes) - set(sections)))
+        if unknown:
+            raise ConfigError(f"{where}: unknown section(s) {', '.join(unknown)}; allowed: {', '.join(sections)}")
+        checked = {name: _check_section(f"{where} [{name}]", values, schema_of(sections[name]), complete=False)
+                   for name, values in changes.items()}
+        new = dataclasses.replace(self, **{name: dataclasses.replace(getattr(self, name), **values)
+                                           for name, values in checked.items()})
+        new.validate(where)
+        return new
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested plain dict ``{section: {field: value}}`` (lists for the
         tuple fields), e.g. for summary.json."""

@@ -139,6 +139,21 @@ def test_shipped_terminal_viability_is_default_plus_seven_values():
     assert _sections_except(tv, load_planner_config(), set()) == changed
 
 
+def test_overrides_follow_the_rules_of_a_variant_file():
+    base = load_planner_config()
+    cfg = base.overridden("cli", {"costs": {"heuristic_weight": 2}, "primitives": {"esm_speed_offsets_mps": [0, 0.5]}})
+    assert cfg.costs.heuristic_weight == 2.0 and isinstance(cfg.costs.heuristic_weight, float)
+    assert cfg.primitives.esm_speed_offsets_mps == (0.0, 0.5)
+    assert not _sections_except(cfg, base, {("costs", "heuristic_weight"), ("primitives", "esm_speed_offsets_mps")})
+    for changes, match in [({"costs": {"heuristic_weight": 0.5}}, r"cli \[costs\]: field 'heuristic_weight' must be >= 1.0"),
+                           ({"costs": {"nope": 1}}, r"cli \[costs\]: unknown field\(s\) nope"),
+                           ({"grd": {"x": 1}}, r"cli: unknown section\(s\) grd; allowed: timing"),
+                           ({"costs": {"prune_lateral": 1}}, r"field 'prune_lateral' must be true or false"),
+                           ({"timing": {"check_step_s": 0.06}}, r"cli: field 'timing.primitive_duration_s'")]:
+        with pytest.raises(ConfigError, match=match):
+            base.overridden("cli", changes)
+
+
 @pytest.mark.parametrize("body, match", [
     ("grd: {cell_s_m: 1.0}", r"variant.yaml: unknown section\(s\) grd; allowed: base, timing, grid"),
     ("grid: {cell_s: 1.0}", r"variant.yaml \[grid\]: unknown field\(s\) cell_s; allowed fields: cell_s_m"),
