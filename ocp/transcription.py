@@ -65,6 +65,7 @@ import casadi as ca
 import numpy as np
 
 from esm.limits import longitudinal_limits, traction_braking_passes
+from esm.common.sparse_assembly import ccs_union as _ccs, scatter_matrix as _scatter
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
 from ocp.problem import LoadIndex, OcpOptions, OcpProblem, SpatialInput, SpatialState
@@ -511,26 +512,6 @@ def _interval_functions(problem: OcpProblem, coll: Collocation, x_scale: np.ndar
         "hess_sp": hess.sparsity(),
         "aux": ca.Function("ocp_interval_aux", [v, p], [dt_ds, loads]),
     }
-
-
-def _ccs(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray, np.ndarray]:
-    """Sparsity of the union of the triplets, and the position in its
-    nonzeros of every triplet (duplicates share one). Returns
-    ``(sparsity, position, n_nonzeros)``."""
-    key = cols.astype(np.int64) * n_rows + rows.astype(np.int64)
-    uniq, pos = np.unique(key, return_inverse=True)
-    u_cols = uniq // n_rows
-    u_rows = uniq % n_rows
-    colind = np.concatenate([[0], np.cumsum(np.bincount(u_cols, minlength=n_cols))])
-    sp = ca.Sparsity(int(n_rows), int(n_cols), colind.astype(int).tolist(), u_rows.astype(int).tolist())
-    return sp, pos, len(uniq)
-
-
-def _scatter(pos: np.ndarray, n_out: int) -> ca.DM:
-    """Sparse 0/1 matrix (n_out, len(pos)) adding input ``i`` into output ``pos[i]``."""
-    n_in = len(pos)
-    return ca.DM(ca.Sparsity(int(n_out), int(n_in), list(range(n_in + 1)), pos.astype(int).tolist()),
-                 np.ones(n_in))
 
 
 def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray,

@@ -1,7 +1,7 @@
 """Settings of the hybrid A* planner and its receding-horizon loop.
 
-A :class:`PlannerConfig` is made of six frozen sections (``timing``,
-``grid``, ``primitives``, ``costs``, ``terminal``, ``road``), read from the
+A :class:`PlannerConfig` is made of seven frozen sections (``timing``,
+``grid``, ``primitives``, ``costs``, ``terminal``, ``road``, ``refine``), read from the
 sections of the same names of a YAML file. Loading is strict, like every data
 file of the project (:mod:`esm.common.strict_yaml`): unknown sections or
 keys, wrong types and values out of range give a
@@ -251,6 +251,43 @@ class RoadConfig:
     raster_cell_m: float = field(float, "m", positive=True, high=2.0, doc="cell of the road raster used by the search")
 
 
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """Refinement of each searched plan into a locally optimal one (:mod:`planner.refine`)."""
+
+    enabled: bool = field(bool, doc="refine every searched plan that reaches the horizon (false = the search alone)")
+    interval_s: float = field(float, "s", positive=True, high=0.8,
+                              doc="shooting interval of the horizon NLP (inputs linear in time between nodes); "
+                                  "a whole multiple of timing.integration_step_s dividing the primitive")
+    rk4_substeps: int = field(int, "", positive=True, high=10, doc="RK4 steps per shooting interval")
+    max_wall_time_s: float = field(float, "s", positive=True, high=5.0,
+                                   doc="wall-clock cap of one solve (Ipopt's max_wall_time); a capped solve "
+                                       "falls back to the searched plan")
+    max_iterations: int = field(int, "", positive=True, high=1000, doc="iteration cap of one solve")
+    road_margin_m: float = field(float, "m", low=0.0, high=2.0,
+                                 doc="footprint corners stay this far inside the edges at the shooting nodes")
+    delta_rate_max_radps: float = field(float, "rad/s", positive=True,
+                                        doc="largest steering rate of a refined plan")
+    lam_rate_max_ps: float = field(float, "1/s", positive=True, doc="largest rear-slip rate of a refined plan")
+    w_rate_m: float = field(float, "m", low=0.0,
+                            doc="cost per interval of the squared input rate, as a share of its limit "
+                                "(smoothness; 0 = off)")
+    beta_max_rad: float = field(float, "rad", positive=True, high=2.0, doc="|side-slip| bound of a refined plan")
+    terminal_dv_mps: float = field(float, "m/s", low=0.0,
+                                   doc="the end speed stays at most this above the searched plan's (which has "
+                                       "a recovery)")
+    terminal_dbeta_rad: float = field(float, "rad", low=0.0,
+                                      doc="the end side-slip stays within this of the searched plan's")
+    terminal_dr_radps: float = field(float, "rad/s", low=0.0,
+                                     doc="the end yaw rate stays within this of the searched plan's")
+    warm_start_previous: bool = field(bool, doc="when the root lies on the last refined plan, warm-start from "
+                                                "that solution (nodes and multipliers, shifted), else from the "
+                                                "searched plan alone")
+    min_gain_m: float = field(float, "m", low=0.0,
+                              doc="a refined plan is committed only if it ends at least this much further "
+                                  "along the road than the searched one")
+
+
 def _section(cls: type, doc: str) -> Any:
     """Dataclass field of :class:`PlannerConfig` holding one section."""
     return dataclasses.field(metadata={"section": cls, "doc": doc})
@@ -266,6 +303,7 @@ class PlannerConfig:
     costs: CostsConfig = _section(CostsConfig, "heuristic, envelope, prunes and step-cost weights")
     terminal: TerminalConfig = _section(TerminalConfig, "terminal-viability terms and goal look-ahead")
     road: RoadConfig = _section(RoadConfig, "road margin and raster")
+    refine: RefineConfig = _section(RefineConfig, "refinement of the searched plan (horizon NLP)")
 
     @staticmethod
     def sections() -> dict[str, type]:
@@ -287,6 +325,11 @@ class PlannerConfig:
             raise ConfigError(f"{where}: field 'primitives.transient_rk4_step_s' [s] must be a whole multiple of "
                               f"'timing.integration_step_s' ({dt} s) and divide 'primitives.transient_ramp_s' "
                               f"({ramp} s) and 'timing.primitive_duration_s', got {rk}")
+        h = self.refine.interval_s
+        if not (_is_multiple(h, dt) and _is_multiple(self.timing.primitive_duration_s, h)):
+            raise ConfigError(f"{where}: field 'refine.interval_s' [s] must be a whole multiple of "
+                              f"'timing.integration_step_s' ({dt} s) and divide 'timing.primitive_duration_s' "
+                              f"({self.timing.primitive_duration_s} s), got {h}")
         if not _is_multiple(ramp, dt) or ramp > self.timing.primitive_duration_s + 1e-12:
             raise ConfigError(f"{where}: field 'primitives.transient_ramp_s' [s] must be a whole multiple of "
                               f"'timing.integration_step_s' ({dt} s) and at most 'timing.primitive_duration_s', "

@@ -80,6 +80,10 @@ class DriveResult:
             tail) and was not committed.
         family_share: share of the driven time on each primitive family
             (``esm``, ``straight``, ``bicycle``, ``transient``).
+        refined_plans: cycles whose plan was refined (:mod:`planner.refine`).
+        refine_fallbacks: cycles whose refinement ran but was not committed
+            (the searched plan was), by reason
+            (:data:`planner.refine.FALLBACK_REASONS`).
         max_abs_beta_rad: largest |beta| driven [rad].
         drift_time_share: share of time with |beta| > 0.4 rad.
         plans: per-cycle plans (only if asked for), each with the time it took over.
@@ -101,6 +105,8 @@ class DriveResult:
     kept_plans: int = 0
     unsafe_plans: int = 0
     family_share: dict = dataclasses.field(default_factory=dict)
+    refined_plans: int = 0
+    refine_fallbacks: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -151,6 +157,8 @@ class DriveCounters:
         plans: the plans, when they are kept.
         family_steps: integration steps driven on each primitive family.
         lap_end_times_s: time of each crossing of the start line [s].
+        refined: cycles whose plan was refined.
+        refine_fallbacks: refinements not committed, by reason.
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -161,6 +169,8 @@ class DriveCounters:
     plans: list = dataclasses.field(default_factory=list)
     family_steps: dict = dataclasses.field(default_factory=dict)
     lap_end_times_s: list[float] = dataclasses.field(default_factory=list)
+    refined: int = 0
+    refine_fallbacks: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -321,6 +331,12 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
     counters.plan_time_ms.append(p.stats.wall_time_ms)
     if keep_plans:
         counters.plans.append(p)
+    info = getattr(p, "refinement", None)
+    if info is not None:
+        if info.refined:
+            counters.refined += 1
+        else:
+            counters.refine_fallbacks[info.status] = counters.refine_fallbacks.get(info.status, 0) + 1
     if not p.feasible:
         counters.failed += 1
         log.info("cycle %d (t = %.2f s): no feasible plan", cycle, t0_s)
@@ -447,7 +463,8 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        drift_time_share=traj.drift_time_share(DRIFT_THRESHOLD_RAD), plans=counters.plans,
                        lap_times_s=tuple(np.diff(np.concatenate([[0.0], laps])).tolist()) if laps else (),
                        kept_plans=counters.kept, unsafe_plans=counters.unsafe,
-                       family_share=_shares(counters.family_steps))
+                       family_share=_shares(counters.family_steps), refined_plans=counters.refined,
+                       refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())))
 
 
 def _shares(steps: dict) -> dict:

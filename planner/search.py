@@ -59,6 +59,7 @@ from planner.costs import (active_sections, change_cost_m, change_cost_on, edge_
 from planner.heuristic import EnvelopeBound, TopSpeedBound
 from planner.primitives import PrimitiveBatch, PrimitiveLibrary, StartKey
 from planner.raster import RoadRaster
+from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
 from planner.state import State
 
@@ -182,7 +183,11 @@ class Plan:
             node's (the model's end states snapped to the lattices). The
             next primitive of the plan starts from it; replanning from a node
             starts there too, so the committed plan's own next primitives are
-            among the new search's children.
+            among the new search's children. None after a refinement
+            (its boundaries are off the lattices: replanning starts from
+            the sample itself).
+        refinement: what the refinement did (:class:`planner.refine.RefineOutcome`,
+            without its arrays), or None when it did not run.
     """
 
     t_s: np.ndarray
@@ -196,6 +201,7 @@ class Plan:
     stats: PlanStats
     tail_safe: bool = True
     node_keys: np.ndarray | None = None
+    refinement: RefineOutcome | None = None
 
     @property
     def depth(self) -> int:
@@ -440,6 +446,8 @@ class Planner:
         #: largest acceleration any motion of the car has (the Magic Formula
         #: peaks at D, and the axle loads add up to m g).
         self.lateral_accel_mps2 = costs.lateral_accel_share * surface.D * vehicle.gravity_mps2
+        #: The horizon NLP that refines each searched plan (None with ``refine.enabled`` false).
+        self.refiner = HorizonRefiner(vehicle, surface, config, compiled=compiled) if config.refine.enabled else None
 
     # ------------------------------------------------------------ costs
 
@@ -663,12 +671,42 @@ class Planner:
             # no safe horizon node was found: is the best partial plan safe?
             plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
                                                                          nodes.start[chain[-1]]))
+        if self.refiner is not None and plan.depth == self.config.timing.horizon_primitives and plan.tail_safe:
+            plan = self._refined(plan)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
         stats = PlanStats(run.expanded, run.generated, run.evaluated, 1e3 * (time.perf_counter() - t_start),
                           len(chain), run.stop, lib.cache_hits - hits0, lib.cache_misses - miss0)
         log.debug("plan: depth %d, %s, %d expanded, %d evaluated, %d dead-end goals, %.1f ms", len(chain),
                   run.stop, run.expanded, run.evaluated, run.dead_ends, stats.wall_time_ms)
         return dataclasses.replace(plan, tree=tree, stats=stats)
+
+    def _refined(self, plan: Plan) -> Plan:
+        """The searched ``plan`` refined (:mod:`planner.refine`) if the
+        refined one passes every check, else the searched one; either way
+        with the :class:`planner.refine.RefineOutcome` attached."""
+        S, U = StateIndex, InputIndex
+        veh, road = self.vehicle, self.road
+
+        def has_recovery(x: np.ndarray, u: np.ndarray, s_m: float) -> bool:
+            key = StartKey(float(x[S.V]), float(x[S.BETA]), float(x[S.R]), float(u[U.DELTA]), float(u[U.LAM]))
+            return self.has_recovery((float(x[S.X]), float(x[S.Y]), float(x[S.PSI]), s_m), key)
+
+        def on_road(x: np.ndarray, s_hint: np.ndarray) -> np.ndarray:
+            return road.footprint_on_road(x[:, S.X], x[:, S.Y], x[:, S.PSI], veh.length_m, veh.width_m,
+                                          s_hint=road.wrap_s(s_hint))
+
+        envelope = self.envelope_bound.envelope_mps if self.envelope_bound is not None else None
+        out = self.refiner.refine(road, plan.states, plan.inputs, plan.s_m, plan.d_m, envelope_mps=envelope,
+                                  has_recovery=has_recovery if self.active_terminal.failsafe_enabled else
+                                  (lambda x, u, s: True), on_road=on_road)
+        info = dataclasses.replace(out, states=None, inputs=None, s_m=None, d_m=None)
+        if not out.refined:
+            log.debug("refinement not committed: %s (%s, %d iterations)", out.status, out.solver_status,
+                      out.iterations)
+            return dataclasses.replace(plan, refinement=info)
+        M = self.config.timing.steps_per_primitive
+        return dataclasses.replace(plan, states=out.states, inputs=out.inputs, s_m=out.s_m, d_m=out.d_m,
+                                   node_states=out.states[::M].copy(), node_keys=None, refinement=info)
 
     def _root_progress(self, state: State, s_ref_m: float | None) -> float:
         """Station [m] of the root: near ``s_ref_m`` if given, else wrapped

@@ -23,9 +23,11 @@ COLUMNS = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", 
 #: Further columns, after :data:`COLUMNS`: the start before the straight-start
 #: rule [m], the surface's friction D [-], fail-safe and total cycles, the
 #: footprint check, the OCP's Ipopt status (``error`` if it raised) and
-#: iterations, and the wall time of the drive and of the OCP [s].
+#: iterations, the wall time of the drive and of the OCP [s], and the
+#: cycles whose plan was refined and the refinements not committed, by reason
+#: (``reason:count`` joined by ``;``; empty without refinement).
 EXTRA_COLUMNS = ("s0_nominal_m", "surface_D", "unsafe_plans", "replans", "on_road", "ocp_status",
-                 "ocp_iterations", "drive_wall_s", "ocp_wall_s")
+                 "ocp_iterations", "drive_wall_s", "ocp_wall_s", "refined_plans", "refine_fallbacks")
 ALL_COLUMNS = COLUMNS + EXTRA_COLUMNS
 
 RESULTS_NAME = "results.csv"

@@ -1,6 +1,6 @@
 # Default settings of the hybrid A* planner on the Equilibrium States Manifold
 # (planner.config.PlannerConfig). SI units; the unit of each key is in its name
-# or its comment. Six sections; every key is required (this file has no
+# or its comment. Seven sections; every key is required (this file has no
 # 'base:'), unknown sections and keys are errors. A variant file may start
 # with 'base: default' and give only the keys it changes.
 
@@ -106,3 +106,20 @@ terminal:                      # terminal viability at the horizon: the search e
 road:                          # the road as the search sees it
   road_margin_m: 0.05          # [m] footprint corners stay this far inside the edges while searching
   raster_cell_m: 0.5           # [m] cell of the road raster used by the search
+
+refine:                        # refinement of each searched plan into a locally optimal one (planner/refine.py)
+  enabled: false               # the search always runs first; true = also solve the horizon NLP from its plan
+  interval_s: 0.2              # [s] shooting interval (inputs linear in time between the nodes)
+  rk4_substeps: 2              # [-] RK4 steps per shooting interval
+  max_wall_time_s: 0.45        # [s] wall-clock backstop of one solve (the iteration cap below binds first)
+  max_iterations: 40           # [-] iteration cap of one solve (deterministic); a capped solve keeps the searched plan
+  road_margin_m: 0.2           # [m] corners this far inside the edges at the shooting nodes
+  delta_rate_max_radps: 3.0    # [rad/s] steering rate limit of a refined plan
+  lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit of a refined plan
+  w_rate_m: 0.01               # [m] per interval per squared rate (as a share of its limit): smoothness
+  beta_max_rad: 1.3            # [rad] |side-slip| bound
+  terminal_dv_mps: 0.5         # [m/s] end speed at most this above the searched plan's (which has a recovery)
+  terminal_dbeta_rad: 0.1      # [rad] end side-slip within this of the searched plan's
+  terminal_dr_radps: 0.1       # [rad/s] end yaw rate within this of the searched plan's
+  warm_start_previous: true    # root on the last refined plan: warm-start from its solution, shifted
+  min_gain_m: 0.01             # [m] commit only if the refined plan ends this much further along the road
