@@ -289,11 +289,13 @@ class HorizonRefiner:
         self.windows = RoadWindows(vehicle.v_max_mps * self.h_s, _BEHIND_M, _AHEAD_M)
         t0 = time.perf_counter()
         nlp, derivatives, self._bounds = self._build_nlp()
+        # Ipopt's own initialisation of the multipliers and barrier (measured:
+        # its warm-start options from the searched plan took about twice the
+        # iterations); a tolerance of 1e-4 on the scaled problem changes the
+        # gains by < 1 cm and saves a few iterations.
         opts = {"ipopt": {"print_level": 0, "sb": "yes", "max_iter": rc.max_iterations,
-                          "max_wall_time": rc.max_wall_time_s, "tol": 1e-6, "acceptable_tol": 1e-4,
-                          "mu_init": 1e-2, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                          "warm_start_mult_bound_push": 1e-6, "mu_strategy": "adaptive",
-                          "linear_solver": "mumps"},
+                          "max_wall_time": rc.max_wall_time_s, "tol": 1e-4, "acceptable_tol": 1e-3,
+                          "mu_strategy": "adaptive", "linear_solver": "mumps"},
                 "print_time": False, "error_on_fail": False}
         self.compiled = False
         if compiled:
@@ -551,7 +553,7 @@ class HorizonRefiner:
         x0 = np.concatenate([(warm_z / _X_SCALE).ravel(), (warm_u / _U_SCALE).ravel()])
         P, P_end = self.windows.params(road, s_root, warm_z[:, F.S], envelope_mps, self.vehicle.v_max_mps)
         p = np.concatenate([P.T.ravel(), P_end])
-        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._bounds["lbg"], ubg=self._bounds["ubg"])
+        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._corner_margins(road, s_root, z), ubg=self._bounds["ubg"])
         if lam_x0 is not None:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         sol = self.solver(**args)
@@ -563,6 +565,24 @@ class HorizonRefiner:
         u_opt = w[nz:].reshape(N + 1, len(InputIndex)) * _U_SCALE
         u_opt = np.clip(u_opt, u_lo, u_hi)          # Ipopt relaxes bounds by ~1e-8; commands stay inside
         return z_opt, u_opt, str(st.get("return_status", "unknown")), int(st.get("iter_count", -1))
+
+    def _corner_margins(self, road: Road, s_root: float, z: np.ndarray) -> np.ndarray:
+        """Lower bounds of the constraints: the corners' margin is
+        ``refine.road_margin_m``, but at a node where the searched plan
+        ``z`` (N+1, 6) comes nearer the edge it is that plan's own clearance
+        (a root near the edge would otherwise make the NLP infeasible)."""
+        F, veh = FrenetState, self.vehicle
+        s = road.wrap_s(s_root + z[1:, F.S])
+        corners = np.array(corner_offsets(z[1:, F.N], z[1:, F.XI], road.kappa(s), veh.length_m, veh.width_m))
+        clearance = np.minimum(road.w_left(s) - corners.max(axis=0), corners.min(axis=0) + road.w_right(s))
+        margin = np.clip(clearance - 0.01, 0.0, self.cfg.road_margin_m)
+        lbg = self._bounds["lbg"].copy()
+        N = self.n_intervals
+        ng = (len(lbg) - 1) // N
+        block = lbg[:-1].reshape(N, ng)
+        nx = len(FrenetState)
+        block[:, nx:nx + 2 * corners.shape[0]] = margin[:, None]
+        return lbg
 
     def _shifted(self, prev: "_Solution", z: np.ndarray, u: np.ndarray):
         """Warm start from ``prev`` shifted by its ``shift`` nodes: its nodes

@@ -112,7 +112,7 @@ refine:                        # refinement of each searched plan into a locally
   interval_s: 0.2              # [s] shooting interval (inputs linear in time between the nodes)
   rk4_substeps: 2              # [-] RK4 steps per shooting interval
   max_wall_time_s: 0.45        # [s] wall-clock backstop of one solve (the iteration cap below binds first)
-  max_iterations: 40           # [-] iteration cap of one solve (deterministic); a capped solve keeps the searched plan
+  max_iterations: 30           # [-] iteration cap of one solve (deterministic); a capped solve keeps the searched plan
   road_margin_m: 0.2           # [m] corners this far inside the edges at the shooting nodes
   delta_rate_max_radps: 3.0    # [rad/s] steering rate limit of a refined plan
   lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit of a refined plan
