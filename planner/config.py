@@ -264,6 +264,9 @@ class RefineConfig:
                                    doc="wall-clock cap of one solve (Ipopt's max_wall_time); a capped solve "
                                        "falls back to the searched plan")
     max_iterations: int = field(int, "", positive=True, high=1000, doc="iteration cap of one solve")
+    search_time_max_s: float = field(float, "s", low=0.0, high=5.0,
+                                     doc="a cycle whose search took longer than this skips the refinement "
+                                         "(reason 'late'), so that search, solve and checks fit in T_rep")
     road_margin_m: float = field(float, "m", low=0.0, high=2.0,
                                  doc="footprint corners stay this far inside the edges at the shooting nodes")
     delta_rate_max_radps: float = field(float, "rad/s", positive=True,
@@ -280,6 +283,19 @@ class RefineConfig:
                                       doc="the end side-slip stays within this of the searched plan's")
     terminal_dr_radps: float = field(float, "rad/s", low=0.0,
                                      doc="the end yaw rate stays within this of the searched plan's")
+    w_mean_progress: float = field(float, "", low=0.0,
+                                   doc="weight of the mean progress over the nodes beside the progress at the "
+                                       "end (0 = the end alone)")
+    terminal_ds_m: float = field(float, "m", low=0.0,
+                                 doc="the end's progress stays at most this beyond the searched plan's")
+    terminal_dn_m: float = field(float, "m", low=0.0,
+                                 doc="the end's lateral offset stays within this of the searched plan's")
+    terminal_dxi_rad: float = field(float, "rad", low=0.0,
+                                    doc="the end's heading relative to the road stays within this of the "
+                                        "searched plan's")
+    terminal_ddelta_rad: float = field(float, "rad", low=0.0,
+                                       doc="the end's steering stays within this of the searched plan's")
+    terminal_dlam: float = field(float, "", low=0.0, doc="the end's rear slip stays within this of the searched plan's")
     warm_start_previous: bool = field(bool, doc="when the root lies on the last refined plan, warm-start from "
                                                 "that solution (nodes and multipliers, shifted), else from the "
                                                 "searched plan alone")

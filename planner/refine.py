@@ -14,14 +14,21 @@ the same model and the same road rule, warm-started from the searched plan:
   :func:`esm.simulate.rk4_step` on :func:`esm.model.dynamics` (multiple
   shooting). The root's states and inputs are fixed: the plan takes over
   from the committed one without a jump.
-* **Objective**: the largest progress ``s`` at the horizon's end (in metres),
-  less a small cost on the squared input rates (``refine.w_rate_m``).
+* **Objective**: the largest progress ``s`` at the horizon's end plus
+  ``refine.w_mean_progress`` times its mean over the nodes (in metres: being
+  ahead early is what the receding loop drives), less a small cost on the
+  squared input rates (``refine.w_rate_m``).
 * **Constraints**: at every node all four footprint corners are inside the
   edges by ``refine.road_margin_m``, computed in closed form by
   :func:`planner.road.footprint.corner_offsets` (the OCP's corner rule); the
   input box, the speed range and ``|beta| <= refine.beta_max_rad``; the
   input-rate limits; and the search's terminal requirement: the end speed is
-  under the braking envelope (:class:`planner.heuristic.EnvelopeBound`).
+  under the braking envelope (:class:`planner.heuristic.EnvelopeBound`), and
+  the end state stays in a box around the searched plan's end, which has a
+  recovery (``refine.terminal_*``: speed, side-slip, yaw rate, lateral offset,
+  heading, progress and inputs). Near the edge, a node's corner margin is
+  the searched plan's own clearance there, so a root close to the edge does
+  not make the NLP infeasible.
 * **The road** enters as parameters: for every interval a window around the
   warm start of the widths (piecewise linear) and of the curvature (piecewise
   constant per cell, from the road heading: :func:`cell_coefficients`), and
@@ -65,7 +72,7 @@ from planner.road.footprint import corner_offsets
 log = logging.getLogger(__name__)
 
 #: Why a refined plan was not committed (the searched plan was).
-FALLBACK_REASONS = ("not_converged", "capped", "off_road", "no_gain", "overspeed", "no_recovery")
+FALLBACK_REASONS = ("late", "not_converged", "capped", "off_road", "no_gain", "overspeed", "no_recovery")
 #: Trust region of a node's progress behind and ahead of the searched plan's [m].
 _BEHIND_M = 3.0
 _AHEAD_M = 22.0
@@ -387,11 +394,13 @@ class HorizonRefiner:
         G, C = fn["g"].map(N)(V, Pw)
         g = ca.vertcat(ca.vec(G), fn_t["g"](zN, pe_g))
         i_sN = N * nx + F.S
-        f = -w[i_sN] * _X_SCALE[F.S] + rc.w_rate_m * ca.sum2(C)
-        grad_f = ca.mtimes(scatter_matrix(idx.T.ravel(), nw), ca.vec(fn["grad"].map(N)(V, Pw)))
-        e_sN = np.zeros(nw)
-        e_sN[i_sN] = -_X_SCALE[F.S]
-        grad_f = grad_f + ca.DM(e_sN)
+        # Progress at the end, plus w_mean_progress times its mean over the
+        # nodes (linear in w: a constant gradient, no Hessian).
+        e_s = np.zeros(nw)
+        e_s[i_sN] = -_X_SCALE[F.S]
+        e_s[np.arange(1, N + 1) * nx + F.S] -= rc.w_mean_progress * _X_SCALE[F.S] / N
+        f = ca.dot(ca.DM(e_s), w) + rc.w_rate_m * ca.sum2(C)
+        grad_f = ca.mtimes(scatter_matrix(idx.T.ravel(), nw), ca.vec(fn["grad"].map(N)(V, Pw))) + ca.DM(e_s)
         # Jacobian: the interval blocks by row and column, then the terminal row.
         jr, jc = (np.asarray(a) for a in jac_k.sparsity().get_triplet())
         kk = np.repeat(k, len(jr))
@@ -543,6 +552,12 @@ class HorizonRefiner:
         x_hi[N, F.V] = min(x_hi[N, F.V], z[N, F.V] + rc.terminal_dv_mps)
         x_lo[N, F.BETA], x_hi[N, F.BETA] = z[N, F.BETA] - rc.terminal_dbeta_rad, z[N, F.BETA] + rc.terminal_dbeta_rad
         x_lo[N, F.R], x_hi[N, F.R] = z[N, F.R] - rc.terminal_dr_radps, z[N, F.R] + rc.terminal_dr_radps
+        x_hi[N, F.S] = z[N, F.S] + rc.terminal_ds_m
+        # ... and its inputs near the searched end's (the recovery starts from them)
+        du = np.array([rc.terminal_ddelta_rad, rc.terminal_dlam])
+        u_lo[N], u_hi[N] = np.maximum(u_lo[N], u[N] - du), np.minimum(u_hi[N], u[N] + du)
+        x_lo[N, F.N], x_hi[N, F.N] = z[N, F.N] - rc.terminal_dn_m, z[N, F.N] + rc.terminal_dn_m
+        x_lo[N, F.XI], x_hi[N, F.XI] = z[N, F.XI] - rc.terminal_dxi_rad, z[N, F.XI] + rc.terminal_dxi_rad
         x_lo[1:, F.S] = warm_z[1:, F.S] - self.windows.behind_m
         x_hi[1:, F.S] = warm_z[1:, F.S] + self.windows.ahead_m
         z_lo, z_hi = np.minimum(x_lo, z), np.maximum(x_hi, z)   # the searched plan is always inside

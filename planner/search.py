@@ -672,7 +672,11 @@ class Planner:
             plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
                                                                          nodes.start[chain[-1]]))
         if self.refiner is not None and plan.depth == self.config.timing.horizon_primitives and plan.tail_safe:
-            plan = self._refined(plan)
+            searched_s = time.perf_counter() - t_start
+            if searched_s > self.config.refine.search_time_max_s:
+                plan = dataclasses.replace(plan, refinement=RefineOutcome("late", "", 0, 0.0, math.nan))
+            else:
+                plan = self._refined(plan)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
         stats = PlanStats(run.expanded, run.generated, run.evaluated, 1e3 * (time.perf_counter() - t_start),
                           len(chain), run.stop, lib.cache_hits - hits0, lib.cache_misses - miss0)

@@ -111,8 +111,9 @@ refine:                        # refinement of each searched plan into a locally
   enabled: false               # the search always runs first; true = also solve the horizon NLP from its plan
   interval_s: 0.2              # [s] shooting interval (inputs linear in time between the nodes)
   rk4_substeps: 2              # [-] RK4 steps per shooting interval
-  max_wall_time_s: 0.45        # [s] wall-clock backstop of one solve (the iteration cap below binds first)
+  max_wall_time_s: 0.4         # [s] wall-clock backstop of one solve (the iteration cap below binds first)
   max_iterations: 30           # [-] iteration cap of one solve (deterministic); a capped solve keeps the searched plan
+  search_time_max_s: 0.35      # [s] a search slower than this skips the refinement ('late'): search + solve fit in T_rep
   road_margin_m: 0.2           # [m] corners this far inside the edges at the shooting nodes
   delta_rate_max_radps: 3.0    # [rad/s] steering rate limit of a refined plan
   lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit of a refined plan
@@ -121,5 +122,11 @@ refine:                        # refinement of each searched plan into a locally
   terminal_dv_mps: 0.5         # [m/s] end speed at most this above the searched plan's (which has a recovery)
   terminal_dbeta_rad: 0.1      # [rad] end side-slip within this of the searched plan's
   terminal_dr_radps: 0.1       # [rad/s] end yaw rate within this of the searched plan's
+  w_mean_progress: 0.0         # [-] weight of the mean progress over the nodes beside the end (1.0 measured: U-turn 10.62 s against 9.88 s)
+  terminal_ds_m: 25.0          # [m] end progress at most this beyond the searched plan's (beyond the trust region: off)
+  terminal_dn_m: 1.0           # [m] end lateral offset within this of the searched plan's
+  terminal_dxi_rad: 0.1        # [rad] end heading relative to the road within this of the searched plan's
+  terminal_ddelta_rad: 1.2     # [rad] end steering within this of the searched plan's (1.2: off; 0.1 measured: U-turn 10.56 s against 9.88 s)
+  terminal_dlam: 2.0           # [-] end rear slip within this of the searched plan's (2.0: off)
   warm_start_previous: true    # root on the last refined plan: warm-start from its solution, shifted
   min_gain_m: 0.01             # [m] commit only if the refined plan ends this much further along the road

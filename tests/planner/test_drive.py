@@ -106,7 +106,8 @@ def test_default_config_loads():
     assert cfg.timing.steps_per_primitive == 40
     assert cfg.primitives.esm_speed_offsets_mps == (-0.75, 0.0, 0.75)       # lists load as tuples
     d = cfg.to_dict()
-    assert list(d) == ["timing", "grid", "primitives", "costs", "terminal", "road"]
+    assert list(d) == ["timing", "grid", "primitives", "costs", "terminal", "road", "refine"]
+    assert cfg.refine.enabled is False                                      # opt-in (README, Refinement)
     assert d["primitives"]["feasibility_check_fractions"] == [0.25, 0.75]
 
 

@@ -11,7 +11,7 @@ from esm.model import InputIndex, StateIndex
 from esm.simulate import simulate
 from planner.config import load_planner_config
 from planner.drive import drive, start_state
-from planner.refine import FALLBACK_REASONS, cell_coefficients, cell_eval, ramp_coefficients, ramp_eval
+from planner.refine import FALLBACK_REASONS, HorizonRefiner, cell_coefficients, cell_eval, ramp_coefficients, ramp_eval
 from planner.road import load_road
 from planner.search import Planner
 
@@ -112,12 +112,15 @@ def test_a_capped_solve_keeps_the_searched_plan(manifold, vehicle, gravel, uturn
     np.testing.assert_array_equal(plan.inputs, searched.inputs)
 
 
-def test_a_refinement_off_the_road_is_never_committed(uturn_pair):
-    road, planner, searched, _ = uturn_pair
+def test_a_refinement_off_the_road_is_never_committed(uturn_pair, vehicle, gravel):
+    road, planner, _, result = uturn_pair
+    plan = _refined_plans(result)[0]         # a plan from which the solve converges
+    refiner = HorizonRefiner(vehicle, gravel, _config(max_iterations=200, max_wall_time_s=5.0))
     off = lambda states, s_hint: np.arange(len(states)) < len(states) - 1   # noqa: E731 (the last sample off)
-    out = planner.refiner.refine(road, searched.states, searched.inputs, searched.s_m, searched.d_m,
+    out = refiner.refine(road, plan.states, plan.inputs, plan.s_m, plan.d_m,
                                  envelope_mps=planner.envelope_bound.envelope_mps,
                                  has_recovery=lambda x, u, s: True, on_road=off)
+    assert out.solver_status == "Solve_Succeeded"
     assert out.status == "off_road" and not out.refined and out.states is None
 
 
@@ -162,3 +165,11 @@ def test_warm_start_from_the_previous_solution_needs_the_root_on_it(uturn_pair):
     np.testing.assert_array_equal(wz[:ref.n_intervals + 1 - 4, 3:], hit.z[4:, 3:])
     assert wz[0, 0] == 0.0 and np.all(wz[ref.n_intervals + 1 - 4:] == 0.0)
     assert lam_x.shape == hit.lam_x.shape and lam_g.shape == hit.lam_g.shape
+
+
+def test_a_late_search_skips_the_refinement(manifold, vehicle, gravel, uturn_pair):
+    road, _, searched, _ = uturn_pair
+    late = Planner(manifold, road, vehicle, gravel, _config(search_time_max_s=0.0))
+    plan = late.plan(start_state(road, 12.0))
+    assert plan.refinement.status == "late" and plan.refinement.iterations == 0
+    np.testing.assert_array_equal(plan.states, searched.states)
