@@ -10,8 +10,9 @@ and exit speed and the time in each corner for both, and the time the planner
 loses there. :func:`write_report` writes ``report.md`` (with PNG figures
 beside it), a self-contained ``report.html`` (figures embedded as base64),
 ``summary.json`` (``planner_time_s``, ``ocp_time_s``, ``ratio``, ``corners``,
-``planner_family_time_share``, ...) and both trajectories
-(``planner_trajectory.csv``, ``ocp_trajectory.csv``). Figures are made by
+``planner_family_time_share``, ..., and under ``refined`` the same figures of
+a second drive with the refinement stage on) and the trajectories
+(``planner_trajectory.csv``, ``refined_trajectory.csv``, ``ocp_trajectory.csv``). Figures are made by
 :mod:`ocp.plots`, which this module does not import: the caller passes them
 in as PNG bytes.
 """
@@ -51,6 +52,8 @@ class Comparison:
         ocp: the OCP solve on the report's mesh.
         study: mesh study of the OCP.
         s0_m: start arc length of both, m.
+        refined: a second drive of the same scenario with the refinement
+            stage on (``refine.enabled``), or None.
     """
 
     track: str
@@ -60,6 +63,11 @@ class Comparison:
     ocp: OcpResult
     study: MeshStudy
     s0_m: float = 0.0
+    refined: Any = None
+
+    def with_refinement(self) -> "Comparison | None":
+        """The same comparison with the refined drive as the planner's (None without one)."""
+        return None if self.refined is None else dataclasses.replace(self, drive=self.refined, refined=None)
 
     def corners(self) -> list[corners_mod.Corner]:
         """Corners of the lap from ``s0_m`` (:func:`ocp.corners.find_corners`)."""
@@ -135,7 +143,22 @@ class Comparison:
                             "merge_gap_m": corners_mod.MERGE_GAP_M, "min_turn_rad": corners_mod.MIN_TURN_RAD},
             "corners": rows,
             **corners_mod.time_lost_split(rows, self.planner_time_s, self.ocp_time_s),
+            **({"refined": self.with_refinement().refined_summary()} if self.refined is not None else {}),
         }
+
+    def refined_summary(self) -> dict[str, Any]:
+        """The planner's figures of this comparison (for the refined drive of
+        another): lap, ratio, cycles, refinement counters, corners."""
+        d = self.drive
+        pt = np.asarray(d.plan_time_ms, dtype=float)
+        rows = self.corner_rows()
+        return {"planner_time_s": self.planner_time_s, "ratio": self.ratio, "planner_status": str(d.status),
+                "planner_on_road": bool(d.on_road), "planner_replans": int(d.replans),
+                "refined_plans": int(getattr(d, "refined_plans", 0)),
+                "refine_fallbacks": dict(getattr(d, "refine_fallbacks", {})),
+                "planner_plan_time_median_ms": float(np.median(pt)) if pt.size else None,
+                "planner_plan_time_max_ms": float(np.max(pt)) if pt.size else None,
+                "corners": rows, **corners_mod.time_lost_split(rows, self.planner_time_s, self.ocp_time_s)}
 
 
 def _int_or_none(x: Any) -> int | None:
@@ -145,7 +168,8 @@ def _int_or_none(x: Any) -> int | None:
 def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | None = None, *,
                    drive_fn: Callable[..., Any] | None = None, planner_config: str | Path | None = None,
                    settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4),
-                   s0_m: float = 0.0, vehicle: str = "reference_car", surface: str = "gravel") -> Comparison:
+                   s0_m: float = 0.0, vehicle: str = "reference_car", surface: str = "gravel",
+                   refine_config: str | Path | None = None) -> Comparison:
     """Drive the planner and solve the OCP on the scenario ``track``, both
     from arc length ``s0_m`` (on the centreline, heading along the road,
     beta = r = 0).
@@ -163,6 +187,9 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
         settings: :class:`ocp.problem.OcpSettings` for the OCP.
         s0_m: start arc length, m (default 0); a closed lap ends there again.
         vehicle, surface: shipped names or YAML files, for the planner and the OCP.
+        refine_config: if given, a planner settings file with the refinement
+            on (e.g. ``planner/configs/refine.yaml``): the scenario is driven a
+            second time with it (:attr:`Comparison.refined`).
 
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
@@ -178,17 +205,21 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     if drive_fn is None:
         from planner.drive import drive_scenario as drive_fn
     log.info("driving the planner on '%s' from s0 = %.1f m, v0 = %.1f m/s", problem.road.name, s0_m, v0)
-    drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m,
-                     **({} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}))
+    car = {} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}
+    drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m, **car)
     log.info("planner: %s, finish time %s s", drive.status,
              "–" if drive.finish_time_s is None else f"{drive.finish_time_s:.2f}")
+    refined = None
+    if refine_config is not None:
+        log.info("driving again with the refinement (%s)", refine_config)
+        refined = drive_fn(track, v0, laps=1, config_path=refine_config, s0_m=s0_m, **car)
     res = solve(problem)
     base = max(4, problem.n_intervals // max(study_factors[-1], 1))
     study_problem = problem.with_mesh(base)
     known = {problem.n_intervals: res} if base * study_factors[-1] == problem.n_intervals else {}
     study = mesh_study(study_problem, study_factors, known=known)
     return Comparison(track=track, road=problem.road, v0_mps=v0, drive=drive, ocp=res, study=study,
-                      s0_m=float(problem.start.s_m))
+                      s0_m=float(problem.start.s_m), refined=refined)
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -273,6 +304,13 @@ def _corner_intro(s: dict[str, Any]) -> str:
             "the exit minus the OCP's.")
 
 
+def _refined_intro(rs: dict[str, Any]) -> str:
+    fb = ", ".join(f"{k} {v}" for k, v in rs["refine_fallbacks"].items()) or "none"
+    return (f"The same scenario driven again with the refinement stage on (planner/refine.py): "
+            f"{rs['refined_plans']} of {rs['planner_replans']} cycles refined; refinements not committed, "
+            f"by reason: {fb}. The figures below are the drive with the search alone.")
+
+
 def _lost_text(s: dict[str, Any]) -> str:
     if s["time_lost_total_s"] is None or s["time_lost_corners_s"] is None:
         return ""
@@ -316,6 +354,18 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
         md += ["No corner on this road.", ""]
     if _lost_text(s):
         md += [_lost_text(s), ""]
+    ref = comp.with_refinement()
+    if ref is not None:
+        rs = s["refined"]
+        md += ["## With refinement", "", _refined_intro(rs), ""]
+        md += ["| figure | planner, refined | OCP |", "|---|---|---|"]
+        md += [f"| {a} | {b} | {c} |" for a, b, c in table_rows(ref)] + [""]
+        rrows = corner_text_rows(rs["corners"])
+        if rrows:
+            md += ["| " + " | ".join(cheads) + " |", "|" + "---|" * len(cheads)]
+            md += ["| " + " | ".join(r) + " |" for r in rrows] + [""]
+        if _lost_text(rs):
+            md += [_lost_text(rs), ""]
     md += ["## Mesh study", "", "| N | minimum time (s) | Ipopt status | solve time (s) |", "|---|---|---|---|"]
     md += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in srows] + [""]
     for key, png in figures.items():
@@ -342,6 +392,17 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
         h.append("<p>No corner on this road.</p>")
     if _lost_text(s):
         h.append(f"<p>{esc(_lost_text(s))}</p>")
+    if ref is not None:
+        h += ["<h2>With refinement</h2>", f"<p>{esc(_refined_intro(rs))}</p>",
+              "<table><tr><th>figure</th><th>planner, refined</th><th>OCP</th></tr>"]
+        h += [f"<tr><td>{esc(a)}</td><td>{esc(b)}</td><td>{esc(c)}</td></tr>" for a, b, c in table_rows(ref)]
+        h.append("</table>")
+        if rrows:
+            h.append("<table><tr>" + "".join(f"<th>{esc(c)}</th>" for c in cheads) + "</tr>")
+            h += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rrows]
+            h.append("</table>")
+        if _lost_text(rs):
+            h.append(f"<p>{esc(_lost_text(rs))}</p>")
     h.append("<h2>Mesh study</h2><table><tr><th>N</th><th>minimum time (s)</th>"
              "<th>Ipopt status</th><th>solve time (s)</th></tr>")
     h += [f"<tr><td>{a}</td><td>{b}</td><td>{esc(c)}</td><td>{d}</td></tr>" for a, b, c, d in srows]
@@ -364,6 +425,9 @@ def write_report(comp: Comparison, out_dir: str | Path, figures: dict[str, bytes
     if comp.drive.trajectory is not None and len(comp.drive.trajectory):
         paths["planner_trajectory"] = out / "planner_trajectory.csv"
         comp.drive.trajectory.to_csv(paths["planner_trajectory"])
+    if ref is not None and ref.drive.trajectory is not None and len(ref.drive.trajectory):
+        paths["refined_trajectory"] = out / "refined_trajectory.csv"
+        ref.drive.trajectory.to_csv(paths["refined_trajectory"])
     if comp.ocp.success:
         paths["ocp_trajectory"] = out / "ocp_trajectory.csv"
         comp.ocp.trajectory.to_csv(paths["ocp_trajectory"])

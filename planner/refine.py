@@ -322,7 +322,7 @@ class HorizonRefiner:
         horizon (its derivatives are those of one interval, mapped: compact
         code), and the variable and constraint bounds."""
         veh, rc = self.vehicle, self.cfg
-        N, h, W = self.n_intervals, self.h_s, self.windows
+        h, W = self.h_s, self.windows
         nx, nu, M = len(FrenetState), len(InputIndex), W.points
         F = FrenetState
         xs, us = ca.DM(_X_SCALE), ca.DM(_U_SCALE)

@@ -3,6 +3,7 @@
     python -m ocp.report --track NAME|FILE [--v0 MPS] [--s0 M] [--N INT] [--out DIR]
                          [--planner-config YAML] [--config SETTINGS.yaml]
                          [--vehicle NAME|FILE] [--surface NAME|FILE]
+                         [--refine-config YAML | --no-refine]
 
 Drives the planner and solves the OCP on the same scenario, both from arc
 length ``--s0`` on the centreline (default 0; heading along the road, at
@@ -12,7 +13,11 @@ length ``--s0`` on the centreline (default 0; heading along the road, at
 ``ocp_time_s``, ``ratio``, the per-corner table ``corners``, the planner's
 ``planner_family_time_share``, ...) and both trajectories
 (``planner_trajectory.csv``, ``ocp_trajectory.csv``); default ``DIR`` is
-``out/report/<track>``.
+``out/report/<track>``. Unless ``--no-refine``, the scenario is driven a
+second time with the refinement stage on (``--refine-config``, default the
+shipped ``planner/configs/refine.yaml``): the report shows its lap, ratio
+and corner table beside the first, ``summary.json`` holds them under
+``refined``, and its trajectory is ``refined_trajectory.csv``.
 Exit codes: 0 written, 1 Ipopt failed on the main solve (report written,
 with the status and no optimum), 2 bad input (nothing written).
 """
@@ -32,6 +37,10 @@ PROG = "ocp.report"
 def parser() -> argparse.ArgumentParser:
     ap = scenario_parser(PROG, "Planner against the OCP optimum.", "out/report/<track>")
     ap.add_argument("--planner-config", type=Path, default=None, metavar="YAML", help="planner settings file")
+    ap.add_argument("--refine-config", type=Path, default=None, metavar="YAML",
+                    help="planner settings of the second drive, with the refinement on "
+                         "(default: the shipped planner/configs/refine.yaml)")
+    ap.add_argument("--no-refine", action="store_true", help="drive once, without the refined second drive")
     ap.add_argument("--s0", type=float, default=0.0, metavar="M",
                     help="start arc length on the centreline, m (default 0); a closed lap ends there again")
     return ap
@@ -44,8 +53,13 @@ def _body(argv: Sequence[str] | None) -> int:
 
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
+    from planner.config import CONFIG_DIR, load_planner_config
+
+    refine_config = None if args.no_refine else (args.refine_config or CONFIG_DIR / "refine.yaml")
+    if refine_config is not None:
+        load_planner_config(refine_config)          # a bad file is exit 2 before any drive
     comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
-                          s0_m=args.s0, vehicle=args.vehicle, surface=args.surface)
+                          s0_m=args.s0, vehicle=args.vehicle, surface=args.surface, refine_config=refine_config)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")
@@ -55,8 +69,11 @@ def _body(argv: Sequence[str] | None) -> int:
         return EXIT_SOLVER_FAILED
     ratio = comp.ratio
     planner_s = "–" if comp.planner_time_s is None else format(comp.planner_time_s, ".2f")
+    ref = comp.with_refinement()
+    refined_s = "" if ref is None else (f", refined {'–' if ref.planner_time_s is None else format(ref.planner_time_s, '.2f')} s"
+                                        f" (ratio {'–' if ref.ratio is None else format(ref.ratio, '.4f')})")
     print(f"{PROG}: {comp.road.name}: planner {planner_s} s, optimum {comp.ocp_time_s:.4f} s, "
-          f"ratio {'–' if ratio is None else format(ratio, '.4f')}; wrote {out}", file=sys.stderr)
+          f"ratio {'–' if ratio is None else format(ratio, '.4f')}{refined_s}; wrote {out}", file=sys.stderr)
     return EXIT_OK
 
 

@@ -36,6 +36,41 @@ class FakeDrive:
 ARC_START_M, ARC_END_M = 30.0, 30.0 + 15.0 * math.pi      # the uturn's R 15 m, 180 deg arc
 
 
+def test_report_shows_the_refined_drive_beside_the_searched_one(tmp_path):
+    """With a refine config the scenario is driven twice; the second drive
+    (here the optimum at 95 % of its speed, the first at 90 %) gets its own
+    lap, ratio, corner table and trajectory, and summary.json records both."""
+    coarse = solve(scenario("uturn", n_intervals=40))
+    traj = coarse.trajectory
+    configs = []
+
+    def drive_fn(track, v0_mps, laps=1, config_path=None, s0_m=0.0):
+        configs.append(config_path)
+        k = 0.95 if config_path == "refine.yaml" else 0.9
+        t = dataclasses.replace(traj, t_s=traj.t_s / k, v_mps=traj.v_mps * k)
+        d = FakeDrive("finished", True, True, float(t.t_s[-1]), t, np.array([10.0]), 14, t.max_abs_beta_rad(),
+                      t.drift_time_share())
+        if config_path == "refine.yaml":
+            d.refined_plans, d.refine_fallbacks = 9, {"capped": 2, "no_recovery": 3}
+        return d
+
+    comp = run_comparison("uturn", n_intervals=40, drive_fn=drive_fn, refine_config="refine.yaml")
+    assert configs == [None, "refine.yaml"]
+    paths = write_report(comp, tmp_path / "r")
+    summary = json.loads(paths["summary"].read_text())
+    ref = summary["refined"]
+    assert ref["ratio"] == pytest.approx(summary["ratio"] * 0.9 / 0.95, rel=1e-9)
+    assert ref["refined_plans"] == 9 and ref["refine_fallbacks"] == {"capped": 2, "no_recovery": 3}
+    (row,) = ref["corners"]
+    assert row["planner_time_s"] == pytest.approx(row["ocp_time_s"] / 0.95, rel=1e-9)
+    md = paths["report_md"].read_text()
+    assert "## With refinement" in md and "9 of 14 cycles refined" in md and "capped 2, no_recovery 3" in md
+    assert paths["refined_trajectory"].is_file()
+    assert "<h2>With refinement</h2>" in paths["report_html"].read_text()
+    # without a refine config: one drive, no refined section
+    assert "refined" not in run_comparison("uturn", n_intervals=40, drive_fn=drive_fn).summary()
+
+
 def test_report_from_a_drive_like_result(tmp_path):
     s0 = 10.0
     coarse = solve(scenario("uturn", n_intervals=40, s0_m=s0))
@@ -185,3 +220,14 @@ def test_progress_mapped_to_the_lap_window():
     assert to_lap_window(road, np.array([800.0 - L, 900.0 - L]), 800.0) == pytest.approx([800.0, 900.0])
     assert to_lap_window(road, np.array([800.0, 900.0]), 800.0) == pytest.approx([800.0, 900.0])
     assert to_lap_window(road, np.array([-0.01, 5.0]), 0.0) == pytest.approx([-0.01, 5.0])
+
+
+def test_report_cli_bad_refine_config_exits_2_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "refine.yaml"
+    bad.write_text("base: default\nrefine: {enabled: yes_please}\n")
+    out = tmp_path / "r"
+    assert report_main(["--track", "uturn", "--refine-config", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "refine" in err and "enabled" in err and "Traceback" not in err
+    assert not out.exists()
+
