@@ -308,7 +308,8 @@ def _refined_intro(rs: dict[str, Any]) -> str:
     fb = ", ".join(f"{k} {v}" for k, v in rs["refine_fallbacks"].items()) or "none"
     return (f"The same scenario driven again with the refinement stage on (planner/refine.py): "
             f"{rs['refined_plans']} of {rs['planner_replans']} cycles refined; refinements not committed, "
-            f"by reason: {fb}. The figures below are the drive with the search alone.")
+            f"by reason: {fb}. The pictures further down show the drive with the search alone; 'refined' in the "
+            f"family share is the time driven on refined plans.")
 
 
 def _lost_text(s: dict[str, Any]) -> str:

@@ -61,6 +61,9 @@ class Family(enum.IntEnum):
     STRAIGHT = 1
     BICYCLE = 2
     TRANSIENT = 3
+    #: Not a primitive: a stretch of a refined plan (:mod:`planner.refine`),
+    #: so the family share of a drive counts the time driven on refined plans.
+    REFINED = 4
 
 
 class StartKey(NamedTuple):

@@ -57,7 +57,7 @@ from planner.config import PlannerConfig
 from planner.costs import (active_sections, change_cost_m, change_cost_on, edge_cost_m, overspeed_cost_m,
                            progress_lost_m, siblings_cost_m, terminal_cost_m, terminal_terms_on)
 from planner.heuristic import EnvelopeBound, TopSpeedBound
-from planner.primitives import PrimitiveBatch, PrimitiveLibrary, StartKey
+from planner.primitives import Family, PrimitiveBatch, PrimitiveLibrary, StartKey
 from planner.raster import RoadRaster
 from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
@@ -710,7 +710,8 @@ class Planner:
             return dataclasses.replace(plan, refinement=info)
         M = self.config.timing.steps_per_primitive
         return dataclasses.replace(plan, states=out.states, inputs=out.inputs, s_m=out.s_m, d_m=out.d_m,
-                                   node_states=out.states[::M].copy(), node_keys=None, refinement=info)
+                                   node_states=out.states[::M].copy(), node_keys=None, refinement=info,
+                                   families=np.full(plan.depth, Family.REFINED, dtype=np.int8))
 
     def _root_progress(self, state: State, s_ref_m: float | None) -> float:
         """Station [m] of the root: near ``s_ref_m`` if given, else wrapped

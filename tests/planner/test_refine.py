@@ -12,6 +12,7 @@ from esm.simulate import simulate
 from planner.config import load_planner_config
 from planner.drive import drive, start_state
 from planner.refine import FALLBACK_REASONS, HorizonRefiner, cell_coefficients, cell_eval, ramp_coefficients, ramp_eval
+from planner.primitives import Family
 from planner.road import load_road
 from planner.search import Planner
 
@@ -65,6 +66,7 @@ def test_the_drive_counts_every_refinement(uturn_pair):
     ran = [p.refinement for p in result.plans if p.refinement is not None]
     assert all(r.status in ("refined",) + FALLBACK_REASONS for r in ran)
     assert result.refined_plans == sum(r.refined for r in ran) >= 1
+    assert 0.0 < result.family_share["refined"] < 1.0
     assert sum(result.refine_fallbacks.values()) == len(ran) - result.refined_plans
     assert all(r.gain_m >= 0.01 for r in ran if r.refined)
 
@@ -74,6 +76,7 @@ def test_a_refined_plan_is_a_full_reference_on_the_road(uturn_pair, vehicle, gra
     road, planner, _, result = uturn_pair
     refined = _refined_plans(result)[which]
     assert refined.node_keys is None and refined.depth == planner.config.timing.horizon_primitives
+    assert np.all(refined.families == Family.REFINED)
     # on the road at every output sample (the exact rule)
     x = refined.states
     np.testing.assert_allclose(np.diff(refined.t_s), planner.config.timing.integration_step_s, atol=1e-12)
