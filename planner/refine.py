@@ -68,6 +68,7 @@ from esm.simulate import rk4_step
 from planner.config import PlannerConfig
 from planner.road import Road
 from planner.road.footprint import corner_offsets
+from planner.transient import hermite
 
 log = logging.getLogger(__name__)
 
@@ -158,11 +159,6 @@ def cartesian_rhs(vehicle: Vehicle, surface: Surface, x, u):
     out[S.X], out[S.Y], out[S.PSI] = x_dot, y_dot, x[S.R]
     out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
     return ca.vertcat(*out)
-
-
-def cartesian_rhs_numpy(vehicle: Vehicle, surface: Surface, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """:func:`cartesian_rhs` on numbers: the model's state derivative (6,)."""
-    return state_derivative(vehicle, surface, np.asarray(x, dtype=float), np.asarray(u, dtype=float))
 
 
 def _linear_input_step(rhs: Callable, x, ua, ub, h: float, substeps: int):
@@ -311,7 +307,6 @@ class HorizonRefiner:
         self._rollout = self._build_rollout()
         #: The last committed-ready refined solution (warm start of the next cycle on it).
         self._previous: _Solution | None = None
-        self._last_multipliers: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
         log.info("refinement NLP: %d variables, %d constraints, built in %.2f s (%s)", nlp["x"].numel(),
                  nlp["g"].numel(), time.perf_counter() - t0, "compiled" if self.compiled else "virtual machine")
 
@@ -476,11 +471,16 @@ class HorizonRefiner:
                            [_linear_input_step(rhs, x, ua, ub, hs, 1), rhs(x, ua)])
         return step.mapaccum("refine_rollout", self.n_intervals * self.cfg.rk4_substeps, [0], [0], {})
 
+    def inputs_at(self, t_s: np.ndarray, u_nodes: np.ndarray) -> np.ndarray:
+        """(len(t_s), 2) inputs at times ``t_s`` from the root [s], linear
+        between the node inputs ``u_nodes`` (N+1, 2)."""
+        t_nodes = np.arange(self.n_intervals + 1) * self.h_s
+        return np.column_stack([np.interp(t_s, t_nodes, u_nodes[:, j]) for j in range(u_nodes.shape[1])])
+
     def fine_inputs(self, u_nodes: np.ndarray) -> np.ndarray:
         """(n, 2) inputs at the output steps, linear between the node inputs (N+1, 2)."""
-        t_nodes = np.arange(self.n_intervals + 1) * self.h_s
-        t_out = np.arange(self.n_intervals * self.out_per_interval + 1) * self.timing.integration_step_s
-        return np.column_stack([np.interp(t_out, t_nodes, u_nodes[:, j]) for j in range(u_nodes.shape[1])])
+        return self.inputs_at(np.arange(self.n_intervals * self.out_per_interval + 1)
+                              * self.timing.integration_step_s, u_nodes)
 
     def rollout(self, x0: np.ndarray, u_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The model's states (n, 6) and inputs (n, 2) at the output steps
@@ -492,26 +492,20 @@ class HorizonRefiner:
         transient primitives do."""
         K = self.n_intervals * self.cfg.rk4_substeps
         hs = self.h_s / self.cfg.rk4_substeps
-        t_k = np.arange(K + 1) * hs
-        u_k = np.column_stack([np.interp(t_k, np.arange(self.n_intervals + 1) * self.h_s, u_nodes[:, j])
-                               for j in range(u_nodes.shape[1])])
+        u_k = self.inputs_at(np.arange(K + 1) * hs, u_nodes)
         X, dX = self._rollout(np.asarray(x0, dtype=float), u_k[:-1].T, u_k[1:].T)
         X = np.vstack([np.asarray(x0, dtype=float)[None, :], np.asarray(X).T])       # (K+1, 6)
-        dX = np.asarray(dX).T                                                          # (K, 6) at step starts
-        u_end = cartesian_rhs_numpy(self.vehicle, self.surface, X[-1], u_k[-1])
-        dX = np.vstack([dX, u_end[None, :]])
+        dX = np.vstack([np.asarray(dX).T,                                              # (K, 6) at step starts
+                        state_derivative(self.vehicle, self.surface, X[-1], u_k[-1])[None, :]])
         m = int(round(hs / self.timing.integration_step_s))
         tau = (np.arange(m) / m)[:, None]
-        h00, h10 = 2 * tau ** 3 - 3 * tau ** 2 + 1, tau ** 3 - 2 * tau ** 2 + tau
-        h01, h11 = -2 * tau ** 3 + 3 * tau ** 2, tau ** 3 - tau ** 2
-        a, b, da, db = X[:-1, None, :], X[1:, None, :], dX[:-1, None, :], dX[1:, None, :]
-        fine = h00 * a + h10 * hs * da + h01 * b + h11 * hs * db                      # (K, m, 6)
+        fine = hermite(X[:-1, None, :], dX[:-1, None, :], X[1:, None, :], dX[1:, None, :], hs, tau)  # (K, m, 6)
         states = np.vstack([fine.reshape(K * m, -1), X[-1:]])
         return states, self.fine_inputs(u_nodes)
 
     def solve(self, road: Road, plan_states: np.ndarray, plan_inputs: np.ndarray, plan_s_m: np.ndarray,
               plan_d_m: np.ndarray, envelope_mps: Callable | None,
-              previous: "_Solution | None" = None) -> tuple[np.ndarray, np.ndarray, str, int]:
+              previous: "_Solution | None" = None) -> tuple[np.ndarray, np.ndarray, str, int, tuple]:
         """Solve the NLP warm-started from a searched plan at the output step.
 
         Args:
@@ -524,8 +518,9 @@ class HorizonRefiner:
                 multipliers from there on, and the searched plan's beyond its end.
 
         Returns:
-            ``(z (N+1, 6), u (N+1, 2), ipopt_status, iterations)``, z in
-            :class:`FrenetState` with s counted from the root.
+            ``(z (N+1, 6), u (N+1, 2), ipopt_status, iterations, (lam_x, lam_g))``,
+            z in :class:`FrenetState` with s counted from the root, and the
+            solution's multipliers (for the next cycle's warm start).
         """
         S, F = StateIndex, FrenetState
         N, m = self.n_intervals, self.out_per_interval
@@ -573,13 +568,13 @@ class HorizonRefiner:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         sol = self.solver(**args)
         st = self.solver.stats()
-        self._last_multipliers = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
+        multipliers = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         w = np.asarray(sol["x"]).ravel()
         nz = (N + 1) * len(F)
         z_opt = w[:nz].reshape(N + 1, len(F)) * _X_SCALE
         u_opt = w[nz:].reshape(N + 1, len(InputIndex)) * _U_SCALE
         u_opt = np.clip(u_opt, u_lo, u_hi)          # Ipopt relaxes bounds by ~1e-8; commands stay inside
-        return z_opt, u_opt, str(st.get("return_status", "unknown")), int(st.get("iter_count", -1))
+        return z_opt, u_opt, str(st.get("return_status", "unknown")), int(st.get("iter_count", -1)), multipliers
 
     def _corner_margins(self, road: Road, s_root: float, z: np.ndarray) -> np.ndarray:
         """Lower bounds of the constraints: the corners' margin is
@@ -653,8 +648,8 @@ class HorizonRefiner:
         t0 = time.perf_counter()
         S, F = StateIndex, FrenetState
         previous = self._on_previous(plan_states, plan_inputs) if self.cfg.warm_start_previous else None
-        z, u, status, iters = self.solve(road, plan_states, plan_inputs, plan_s_m, plan_d_m, envelope_mps, previous)
-        lam_x, lam_g = self._last_multipliers
+        z, u, status, iters, (lam_x, lam_g) = self.solve(road, plan_states, plan_inputs, plan_s_m, plan_d_m,
+                                                          envelope_mps, previous)
 
         def outcome(reason: str, gain: float = math.nan, **arrays) -> RefineOutcome:
             return RefineOutcome(reason, status, iters, 1e3 * (time.perf_counter() - t0), gain, **arrays)
