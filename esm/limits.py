@@ -41,6 +41,26 @@ def longitudinal_limits(vehicle: Vehicle, surface: Surface, samples: int = 4001)
     return LongitudinalLimits(float(a[i_max]), float(-a[i_min]), float(lam[i_max]), float(lam[i_min]))
 
 
+def sliding_brake_limit(vehicle: Vehicle, surface: Surface, beta_max_rad: float = 1.4,
+                        samples: tuple[int, int, int] = (57, 25, 41)) -> float:
+    """Largest deceleration (m/s^2, positive) of the car sliding sideways:
+    the minimum of ``v_dot`` over side-slips ``|beta| <= beta_max_rad`` [rad],
+    the steering range and the rear-slip range, at zero yaw rate (a grid
+    scan of ``samples`` points in beta, delta and lambda).
+
+    On a low-grip surface a rear-wheel-drive car brakes with its rear axle
+    only when straight (:func:`longitudinal_limits`), but with both axles'
+    side forces when it slides: on the reference car on gravel 5.8 against
+    2.4 m/s^2. A drifting lap brakes between the two.
+    """
+    b, d, lam = np.meshgrid(np.linspace(-beta_max_rad, beta_max_rad, samples[0]),
+                            np.linspace(-vehicle.delta_max_rad, vehicle.delta_max_rad, samples[1]),
+                            np.linspace(vehicle.lam_min, vehicle.lam_max, samples[2]), indexing="ij")
+    v = np.full_like(b, 0.5 * (vehicle.v_min_mps + vehicle.v_max_mps))
+    a = dynamics(vehicle, surface, v, b, np.zeros_like(b), d, lam).v_dot
+    return float(max(-np.min(a), 0.0))
+
+
 def traction_pass(v_limit_mps: np.ndarray, step_m, accel_mps2: float) -> np.ndarray:
     """Forward pass: the fastest profile (m/s) under the cap ``v_limit_mps``
     that speeds up by at most ``accel_mps2`` (positive) from one station to

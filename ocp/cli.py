@@ -22,7 +22,62 @@ def scenario_parser(prog: str, description: str, out_default: str) -> argparse.A
                     help="shipped vehicle name or YAML file (default reference_car)")
     ap.add_argument("--surface", default="gravel", metavar="NAME|FILE",
                     help="shipped surface name or YAML file (default gravel; also asphalt, wet_asphalt, snow, ice)")
+    ap.add_argument("--guess", choices=GUESS_CHOICES, default=None,
+                    help="first guess of the OCP: 'profile' (a smooth racing line, the ESM's speeds and "
+                         "side-slips), 'centreline' (curvature-limited speed on the centreline) or 'planner' "
+                         "(the planner's own lap from the same start; falls back to the settings' guess if it "
+                         "does not finish); default: the settings' options.guess (profile)")
+    ap.add_argument("--max-wall-time", type=_positive_seconds, default=DEFAULT_MAX_WALL_TIME_S, metavar="S",
+                    help=f"wall-clock limit of each Ipopt run, s (default {DEFAULT_MAX_WALL_TIME_S:g}); a solve "
+                         "that reaches it ends with Maximum_WallTime_Exceeded and advice")
     return ap
+
+
+#: Values of ``--guess``: the kinds of :mod:`ocp.guess` and the planner's lap.
+GUESS_CHOICES = ("centreline", "profile", "planner")
+#: Default of ``--max-wall-time``, s: 5 x the slowest solve of the README's TUM table.
+DEFAULT_MAX_WALL_TIME_S = 900.0
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, a positive number; got {text!r}") from None
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected seconds, a positive finite number; got {text!r}")
+    return value
+
+
+def with_solve_flags(problem, args: argparse.Namespace):
+    """``problem`` with ``--guess`` (unless 'planner', which the command
+    handles) and ``--max-wall-time`` applied to its options."""
+    import dataclasses
+
+    options = problem.options
+    if args.guess not in (None, "planner"):
+        options = dataclasses.replace(options, guess=args.guess)
+    ipopt = dataclasses.replace(problem.ipopt, max_wall_time=float(args.max_wall_time))
+    return dataclasses.replace(problem, options=options, ipopt=ipopt)
+
+
+def planner_warm_start(problem, track: str, vehicle: str, surface: str):
+    """The planner's lap from the problem's start as a warm start
+    (``--guess planner``), or ``None`` (with a warning) if it does not finish."""
+    import logging
+
+    from planner.drive import drive_scenario
+
+    log = logging.getLogger(__name__)
+    log.info("--guess planner: driving the planner from s0 = %.1f m for the OCP's first guess",
+             problem.start.s_m)
+    drive = drive_scenario(track, problem.start.v_mps, laps=1, s0_m=problem.start.s_m, vehicle=vehicle,
+                           surface=surface)
+    if drive.status != "finished":
+        log.warning("--guess planner: the planner ended '%s'; starting from the %s guess instead",
+                    drive.status, problem.options.guess)
+        return None
+    return drive.trajectory
 
 
 def with_car_and_surface(problem, vehicle: str, surface: str):

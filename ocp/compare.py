@@ -169,7 +169,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
                    drive_fn: Callable[..., Any] | None = None, planner_config: str | Path | None = None,
                    settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4),
                    s0_m: float = 0.0, vehicle: str = "reference_car", surface: str = "gravel",
-                   refine_config: str | Path | None = None) -> Comparison:
+                   refine_config: str | Path | None = None, guess: str | None = None,
+                   max_wall_time_s: float | None = None) -> Comparison:
     """Drive the planner and solve the OCP on the scenario ``track``, both
     from arc length ``s0_m`` (on the centreline, heading along the road,
     beta = r = 0).
@@ -190,6 +191,10 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
         refine_config: if given, a planner settings file with the refinement
             on (e.g. ``planner/configs/refine.yaml``): the scenario is driven a
             second time with it (:attr:`Comparison.refined`).
+        guess: the OCP's first guess: 'centreline' or 'profile' (see
+            :mod:`ocp.guess`), 'planner' (the first drive's lap, if it
+            finished), or ``None`` (the settings' ``options.guess``).
+        max_wall_time_s: wall-clock limit of each Ipopt run, s (default: the settings').
 
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
@@ -213,7 +218,16 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     if refine_config is not None:
         log.info("driving again with the refinement (%s)", refine_config)
         refined = drive_fn(track, v0, laps=1, config_path=refine_config, s0_m=s0_m, **car)
-    res = solve(problem)
+    if guess not in (None, "planner"):
+        problem = dataclasses.replace(problem, options=dataclasses.replace(problem.options, guess=guess))
+    if max_wall_time_s is not None:
+        problem = dataclasses.replace(problem, ipopt=dataclasses.replace(problem.ipopt,
+                                                                         max_wall_time=float(max_wall_time_s)))
+    warm = drive.trajectory if guess == "planner" and drive.status == "finished" else None
+    if guess == "planner" and warm is None:
+        log.warning("guess 'planner': the planner ended '%s'; the OCP starts from the %s guess",
+                    drive.status, problem.options.guess)
+    res = solve(problem, warm_start=warm)
     base = max(4, problem.n_intervals // max(study_factors[-1], 1))
     study_problem = problem.with_mesh(base)
     known = {problem.n_intervals: res} if base * study_factors[-1] == problem.n_intervals else {}

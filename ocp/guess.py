@@ -1,85 +1,323 @@
-"""Initial guesses of the collocation NLP.
+"""First guesses of the minimum-time problem, as functions of the arc length.
 
-* :func:`simple_guess` -- on the centreline, heading along the road, with a
-  curvature-limited speed profile ``v <= sqrt(a_lat / |kappa|)`` (``a_lat`` =
-  ``options.guess_lat_acc_g`` g) clipped to the car's speed range and
-  limited by the straight-line traction and braking of the model, ``beta = 0``,
-  ``r = v kappa``, kinematic steering, zero slip.
-* :func:`trajectory_guess` -- a given :class:`planner.trajectory.Trajectory`
-  (a planner's drive, or another OCP solution) resampled on the mesh in ``s``.
+A :class:`Guess` holds the states and inputs of the spatial model at
+increasing stations ``s`` (physical units); the transcription samples it at
+its nodes and collocation points (:meth:`ocp.transcription.Transcription.initial_point`,
+which also fills in the axle loads). A guess never changes the problem, only
+where Ipopt starts. The kinds (option ``guess``, or a warm start):
 
-Both fill the axle loads with the exact load transfer of the model at the
-guessed states and inputs, so the algebraic equations hold at the start.
+* ``centreline`` (:func:`centreline_guess`): on the centreline, heading along
+  the road, with the curvature-limited speed of :func:`speed_profile`
+  (``v <= sqrt(a_lat / |kappa|)``, ``a_lat`` = ``options.guess_lat_acc_g`` g,
+  limited by 80 % of the straight-line traction and braking of
+  :mod:`esm.limits`), ``beta = 0``, ``r = v kappa``, kinematic steering,
+  zero slip.
+* ``profile`` (:func:`profile_guess`): a smooth racing line within the
+  widths (:func:`racing_line`: least squared second differences of its
+  points, a bounded least-squares problem in the lateral offsets, solved as
+  a QP by OSQP through ``casadi.conic``). Along it, a forward-backward speed profile capped
+  by the ESM's top steady speed at the line's radius (drift included), with
+  a share of the straight-line traction limit and of the sliding deceleration
+  of :func:`esm.limits.sliding_brake_limit`. Side-slip, steering and slip are
+  the ESM's equilibrium at the line's radius and that speed, the yaw rate
+  ``v kappa_line``, and the heading ``xi = chi - beta`` (``chi`` the line's
+  course relative to the road). The lateral offset is then moved, and the
+  side-slip reduced where the road is too narrow, until every footprint
+  corner is inside the road at every station.
+* ``trajectory`` (:func:`trajectory_guess`): a given time-domain trajectory
+  (a planner's drive, or another OCP solution) resampled in ``s``.
 """
 from __future__ import annotations
 
+import dataclasses
+import logging
+import math
+from typing import Callable
 
+import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
-from esm.model import dynamics
+from esm.limits import longitudinal_limits, sliding_brake_limit, traction_braking_passes
 from ocp.errors import OcpError
-from ocp.problem import LoadIndex, SpatialInput, SpatialState
-from ocp.transcription import NU, NX, NZ, Transcription, speed_profile  # noqa: F401 (re-exported)
+from ocp.problem import NU, NX, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
+from planner.road.footprint import corner_offsets
+
+log = logging.getLogger(__name__)
+
+#: The kinds :func:`make_guess` builds without a warm start (option ``guess``).
+GUESS_KINDS = ("centreline", "profile")
+#: Clearance kept between a footprint corner and an edge when the profile
+#: guess moves its line inside the road, m.
+_CORNER_CLEARANCE_M = 0.02
 
 
-def _loads(tr: Transcription, xc: np.ndarray, u: np.ndarray) -> np.ndarray:
-    S, U, Z = SpatialState, SpatialInput, LoadIndex
-    uc = np.repeat(u[:, None, :], tr.d, axis=1)
-    dyn = dynamics(tr.problem.vehicle, tr.problem.surface, xc[..., S.V], xc[..., S.BETA], xc[..., S.R],
-                   uc[..., U.DELTA], uc[..., U.LAM])
-    z = np.empty(xc.shape[:-1] + (NZ,))
-    z[..., Z.FZF], z[..., Z.FZR] = dyn.Fzf, dyn.Fzr
-    return z
+@dataclasses.dataclass(frozen=True)
+class Guess:
+    """States and inputs at increasing stations, interpolated linearly between them.
+
+    Attributes:
+        kind: how it was made ('centreline', 'profile', 'trajectory').
+        s_m: stations, m (increasing).
+        states: (len(s_m), NX) states ordered as :class:`ocp.problem.SpatialState`.
+        inputs: (len(s_m), NU) inputs ordered as :class:`ocp.problem.SpatialInput`.
+        time_s: the guess's own travel time to the end, s (``nan`` if unknown).
+        exact: optional ``(states_fn, inputs_fn)`` giving the guess at any
+            ``s`` exactly (used instead of the interpolation).
+    """
+
+    kind: str
+    s_m: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    time_s: float = float("nan")
+    exact: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None
+
+    def states_at(self, s: np.ndarray) -> np.ndarray:
+        """States (len(s), NX) at the arc lengths ``s`` [m]."""
+        s = np.asarray(s, dtype=float)
+        if self.exact is not None:
+            return self.exact[0](s)
+        return np.stack([np.interp(s, self.s_m, self.states[:, k]) for k in range(NX)], axis=-1)
+
+    def inputs_at(self, s: np.ndarray) -> np.ndarray:
+        """Inputs (len(s), NU) at the arc lengths ``s`` [m]."""
+        s = np.asarray(s, dtype=float)
+        if self.exact is not None:
+            return self.exact[1](s)
+        return np.stack([np.interp(s, self.s_m, self.inputs[:, k]) for k in range(NU)], axis=-1)
 
 
-def _assemble(tr: Transcription, states_at, inputs_at) -> np.ndarray:
-    """Guess vector from functions of s giving states (.., NX) and inputs (.., NU)."""
-    x = states_at(tr.s_nodes)
-    x[0] = tr.problem.start.vector()
-    xc = states_at(tr.s_coll.ravel()).reshape(tr.N, tr.d, NX)
-    s_mid = 0.5 * (tr.s_nodes[:-1] + tr.s_nodes[1:])
-    u = inputs_at(s_mid)
-    w = tr.pack(x, xc, u, _loads(tr, xc, u))
-    return np.clip(w, tr.lbx, tr.ubx)
+def speed_profile(s_m: np.ndarray, kappa_1pm: np.ndarray, v0_mps: float, vehicle, surface,
+                  lat_acc_g: float) -> np.ndarray:
+    """Curvature-limited speed (m/s) at the increasing arc lengths ``s_m``,
+    starting at ``v0_mps``, with forward (traction) and backward (braking)
+    passes at 80 % of the straight-line limits. The mesh rule
+    (:mod:`ocp.mesh`) uses it too."""
+    g = vehicle.gravity_mps2
+    with np.errstate(divide="ignore"):
+        v_lim = np.sqrt(lat_acc_g * g / np.maximum(np.abs(kappa_1pm), 1e-12))
+    v_lim = np.clip(v_lim, vehicle.v_min_mps, vehicle.v_max_mps)
+    lim = longitudinal_limits(vehicle, surface)
+    v = traction_braking_passes(s_m, v_lim, v0_mps, 0.8 * lim.accel_max_mps2, 0.8 * lim.brake_max_mps2,
+                                hold_start=True)
+    return np.clip(v, vehicle.v_min_mps, vehicle.v_max_mps)
 
 
-def simple_guess(tr: Transcription) -> np.ndarray:
-    """Scaled guess vector: centreline, curvature-limited speeds (module doc)."""
-    p = tr.problem
-    veh = p.vehicle
-    grid = np.linspace(p.start.s_m, p.s_end_m, max(50, 4 * tr.N + 1))
-    kappa = tr.road.kappa(grid)
-    v = speed_profile(grid, kappa, p.start.v_mps, veh, p.surface, p.options.guess_lat_acc_g)
+def _stations(problem: OcpProblem, ds_m: float) -> np.ndarray:
+    return np.linspace(problem.start.s_m, problem.s_end_m, max(3, int(math.ceil(problem.length_m / ds_m)) + 1))
+
+
+def _travel_time(s: np.ndarray, states: np.ndarray, kappa: np.ndarray) -> float:
+    S = SpatialState
+    dt_ds = (1.0 - states[:, S.N] * kappa) / (states[:, S.V] * np.cos(states[:, S.XI] + states[:, S.BETA]))
+    return float(np.sum(0.5 * (dt_ds[1:] + dt_ds[:-1]) * np.diff(s)))
+
+
+def centreline_guess(problem: OcpProblem) -> Guess:
+    """The centreline with the curvature-limited speed (module doc). The
+    speed is interpolated from ``max(50, 4 N + 1)`` stations; the yaw rate
+    and the steering follow the road's exact curvature at any ``s``."""
+    p, veh = problem, problem.vehicle
+    road = RoadOnMesh(p.road, p.options)
+    grid = np.linspace(p.start.s_m, p.s_end_m, max(50, 4 * p.n_intervals + 1))
+    v_grid = speed_profile(grid, road.kappa(grid), p.start.v_mps, veh, p.surface, p.options.guess_lat_acc_g)
     S, U = SpatialState, SpatialInput
 
     def states_at(s: np.ndarray) -> np.ndarray:
         out = np.zeros((len(s), NX))
-        vs = np.interp(s, grid, v)
-        out[:, S.V] = vs
-        out[:, S.R] = vs * tr.road.kappa(np.minimum(s, p.s_end_m - 1e-9))
+        v = np.interp(s, grid, v_grid)
+        out[:, S.V] = v
+        out[:, S.R] = v * road.kappa(np.minimum(s, p.s_end_m - 1e-9))
         return out
 
     def inputs_at(s: np.ndarray) -> np.ndarray:
         out = np.zeros((len(s), NU))
-        out[:, U.DELTA] = np.clip(np.arctan(veh.wheelbase_m * tr.road.kappa(s)),
-                                  -veh.delta_max_rad, veh.delta_max_rad)
+        out[:, U.DELTA] = np.clip(np.arctan(veh.wheelbase_m * road.kappa(s)), -veh.delta_max_rad,
+                                  veh.delta_max_rad)
         return out
 
-    return _assemble(tr, states_at, inputs_at)
+    x, u = states_at(grid), inputs_at(grid)
+    return Guess("centreline", grid, x, u, _travel_time(grid, x, road.kappa(np.minimum(grid, p.s_end_m - 1e-9))),
+                 exact=(states_at, inputs_at))
 
 
-def trajectory_guess(tr: Transcription, trajectory) -> np.ndarray:
-    """Scaled guess vector from a time-domain trajectory with ``s_m``, ``d_m``.
+class SteadyStates:
+    """The ESM's equilibria by radius: top steady speed, and the
+    side-slip, steering and slip of the equilibrium at a radius and speed.
 
-    The samples are taken in order of increasing ``s_m`` (repeats dropped)
-    and interpolated linearly at the mesh nodes and collocation points;
+    Built from the primary sheet of left turns (``R > 0``; right turns are
+    their mirror image: beta and delta change sign). On each built radius the
+    equilibria are ordered by speed; between radii the values are blended
+    linearly in ``log R``. Tighter than the tightest built radius the top
+    speed scales with ``sqrt(R)``; wider than the widest, the car runs
+    straight (beta = delta = 0, lam from the widest radius).
+    """
+
+    def __init__(self, manifold) -> None:
+        sel = manifold.primary & (manifold.R_m > 0)
+        R = np.round(manifold.R_m[sel], 6)
+        if R.size == 0:
+            raise OcpError("profile guess: the ESM has no left-turn equilibria")
+        self.radii_m = np.unique(R)
+        self._by_radius = []
+        for radius in self.radii_m:
+            k = R == radius
+            order = np.argsort(manifold.v_mps[sel][k])
+            self._by_radius.append(tuple(getattr(manifold, f)[sel][k][order]
+                                         for f in ("v_mps", "beta_rad", "delta_rad", "lam")))
+        self.v_top_mps = np.maximum.accumulate(np.array([t[0][-1] for t in self._by_radius]))
+        self._log_r = np.log(self.radii_m)
+
+    def top_speed(self, kappa_1pm: np.ndarray) -> np.ndarray:
+        """Top steady speed on circles of curvature ``kappa_1pm`` [1/m], m/s."""
+        R = 1.0 / np.maximum(np.abs(np.asarray(kappa_1pm, dtype=float)), 1e-12)
+        v = np.interp(np.log(R), self._log_r, self.v_top_mps, right=np.inf)
+        tight = R < self.radii_m[0]
+        v[tight] = self.v_top_mps[0] * np.sqrt(R[tight] / self.radii_m[0])
+        return v
+
+    def equilibrium(self, kappa_1pm: np.ndarray, v_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(beta_rad, delta_rad, lam)`` of the equilibrium at curvature
+        ``kappa_1pm`` [1/m] and speed ``v_mps`` [m/s] (speeds beyond a
+        radius's top take its top equilibrium)."""
+        kappa = np.asarray(kappa_1pm, dtype=float)
+        v = np.asarray(v_mps, dtype=float)
+        R = 1.0 / np.maximum(np.abs(kappa), 1e-12)
+        f = np.interp(np.log(R), self._log_r, np.arange(len(self.radii_m), dtype=float))
+        i = np.minimum(np.floor(f).astype(int), len(self.radii_m) - 2) if len(self.radii_m) > 1 else np.zeros_like(f, int)
+        t = f - i
+        out = np.zeros((3, len(v)))
+        for j in np.unique(i):
+            m = i == j
+            vals = []
+            for jj in (j, min(j + 1, len(self.radii_m) - 1)):
+                vv, bb, dd, ll = self._by_radius[jj]
+                vals.append(np.stack([np.interp(v[m], vv, bb, left=0.0), np.interp(v[m], vv, dd),
+                                      np.interp(v[m], vv, ll)]))
+            out[:, m] = (1.0 - t[m]) * vals[0] + t[m] * vals[1]
+        sign = np.where(kappa < 0.0, -1.0, 1.0)
+        beta, delta, lam = out[0] * sign, out[1] * sign, out[2]
+        straight = R > self.radii_m[-1]
+        beta[straight] = 0.0
+        delta[straight] = 0.0
+        return beta, delta, lam
+
+
+def _sparse_dm(m: sp.spmatrix) -> ca.DM:
+    m = sp.csc_matrix(m)
+    m.sum_duplicates()
+    m.sort_indices()
+    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data)
+
+
+def racing_line(problem: OcpProblem, ds_m: float | None = None,
+                margin_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth line within the road from the start state: least squared
+    second differences of its points.
+
+    Minimises the sum of the squared second differences of the line's
+    points ``c(s_i) + n_i normal(s_i)`` over the lateral offsets ``n_i`` at
+    the centreline's stations ``options.guess_line_ds_m`` apart. A second
+    difference is the line's curvature times the square of its local station
+    spacing, so the objective trades curvature against length: through a
+    long arc the line keeps to the inside (on a circle of radius ``rho`` the
+    term is ``rho dtheta^2``), into and out of it it straightens. Bounds:
+    ``-w_right + m <= n_i <= w_left - m`` (``m`` = half the car's width plus
+    ``options.guess_line_margin_m``) and the first two offsets at the start's
+    (so the line leaves along the road). A convex QP, solved by OSQP.
+
+    Returns:
+        ``(s_m, n_m)``: stations and lateral offsets, m.
+    """
+    p = problem
+    road = RoadOnMesh(p.road, p.options)
+    s = _stations(p, ds_m or p.options.guess_line_ds_m)
+    th = road.theta(s)
+    cx, cy = road.to_cartesian(s, np.zeros_like(s))
+    m = len(s)
+    D = sp.diags([np.ones(m - 2), -2.0 * np.ones(m - 2), np.ones(m - 2)], [0, 1, 2], shape=(m - 2, m))
+    A = sp.vstack([D @ sp.diags(-np.sin(th)), D @ sp.diags(np.cos(th))]).tocsr()
+    b = np.concatenate([D @ cx, D @ cy])
+    H = _sparse_dm((A.T @ A).tocsc())
+    g = A.T @ b
+    half = 0.5 * p.vehicle.width_m + (p.options.guess_line_margin_m if margin_m is None else margin_m)
+    hi = road.w_left(s) - half
+    lo = np.minimum(-road.w_right(s) + half, hi)
+    lo[:2] = hi[:2] = p.start.n_m
+    qp = ca.conic("racing_line", "osqp", {"h": H.sparsity(), "a": ca.Sparsity(0, m)},
+                  {"print_time": False, "error_on_fail": False,
+                   "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 20000,
+                            "polish": True}})
+    sol = qp(h=H, g=g, lbx=lo, ubx=hi)
+    n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
+    return s, n
+
+
+def profile_guess(problem: OcpProblem, steady: SteadyStates | None = None) -> Guess:
+    """The racing-line guess with the ESM's speeds and side-slips (module doc).
+
+    Args:
+        steady: the ESM's equilibria; default: the cached (or newly built)
+            ESM of the problem's car and surface (:func:`esm.manifold.load_or_build`).
+    """
+    p, veh, opts = problem, problem.vehicle, problem.options
+    if steady is None:
+        from esm.manifold import load_or_build
+
+        steady = SteadyStates(load_or_build(veh, p.surface))
+    road = RoadOnMesh(p.road, opts)
+    s, n = racing_line(p)
+    kc = road.kappa(np.minimum(s, p.s_end_m - 1e-9))
+    dn = np.gradient(n, s)
+    chi = np.arctan2(dn, 1.0 - n * kc)
+    stretch = np.hypot(dn, 1.0 - n * kc)              # path length per unit s
+    kp = np.gradient(np.unwrap(road.theta(s) + chi), s) / stretch
+    kp = np.convolve(np.pad(kp, 2, mode="edge"), np.full(5, 0.2), mode="valid")
+    path = np.concatenate([[0.0], np.cumsum(0.5 * (stretch[1:] + stretch[:-1]) * np.diff(s))])
+    v_cap = np.clip(steady.top_speed(kp), veh.v_min_mps, veh.v_max_mps)
+    lim = longitudinal_limits(veh, p.surface)
+    brake = max(lim.brake_max_mps2, opts.guess_brake_share * sliding_brake_limit(veh, p.surface))
+    v = traction_braking_passes(path, v_cap, p.start.v_mps, opts.guess_accel_share * lim.accel_max_mps2,
+                                brake, hold_start=True)
+    v = np.clip(v, veh.v_min_mps, veh.v_max_mps)
+    beta, delta, lam = steady.equilibrium(kp, v)
+    beta[0] = p.start.beta_rad
+    S, U = SpatialState, SpatialInput
+    x = np.zeros((len(s), NX))
+    x[:, S.V], x[:, S.R] = v, v * kp
+    u = np.zeros((len(s), NU))
+    u[:, U.DELTA] = np.clip(delta, -veh.delta_max_rad, veh.delta_max_rad)
+    u[:, U.LAM] = np.clip(lam, veh.lam_min, veh.lam_max)
+    wl, wr = road.w_left(s), road.w_right(s)
+    for _ in range(12):
+        xi = chi - beta
+        rel = np.stack(corner_offsets(n, xi, kc, veh.length_m, veh.width_m)) - n   # (4, M)
+        top, bottom = wl - _CORNER_CLEARANCE_M - rel.max(axis=0), -wr + _CORNER_CLEARANCE_M - rel.min(axis=0)
+        n = np.where(bottom <= top, np.clip(n, bottom, top), 0.5 * (bottom + top))
+        n[0] = p.start.n_m
+        c = np.stack(corner_offsets(n, xi, kc, veh.length_m, veh.width_m))
+        bad = (c.max(axis=0) > wl - 1e-9) | (c.min(axis=0) < -wr + 1e-9)
+        bad[0] = False
+        if not np.any(bad):
+            break
+        beta[bad] *= 0.8                                 # too narrow for the car at this angle
+    x[:, S.N], x[:, S.XI], x[:, S.BETA] = n, chi - beta, beta
+    x[0] = p.start.vector()
+    return Guess("profile", s, x, u, _travel_time(s, x, kc))
+
+
+def trajectory_guess(problem: OcpProblem, trajectory) -> Guess:
+    """A time-domain trajectory with ``s_m``, ``d_m`` resampled in ``s``.
+
+    The samples are taken in order of increasing ``s_m`` (repeats dropped);
     ``xi = psi - theta(s)`` is wrapped to (-pi, pi].
 
     Raises:
         OcpError: the trajectory does not cover the start of the problem or
             has fewer than two samples.
     """
-    p = tr.problem
+    p = problem
     s = np.asarray(trajectory.s_m, dtype=float)
     if len(s) < 2:
         raise OcpError("warm start: the trajectory has fewer than two samples")
@@ -88,27 +326,30 @@ def trajectory_guess(tr: Transcription, trajectory) -> np.ndarray:
     if s[0] > p.start.s_m + 1.0 or s[-1] < p.start.s_m + 0.5 * p.length_m:
         raise OcpError(f"warm start: the trajectory covers s in [{s[0]:.1f}, {s[-1]:.1f}] m, "
                        f"the problem [{p.start.s_m:.1f}, {p.s_end_m:.1f}] m")
-    theta = tr.road.theta(np.clip(s, p.start.s_m, None))
-    psi = np.asarray(trajectory.psi_rad, dtype=float)[keep]
-    xi = np.angle(np.exp(1j * (psi - theta)))
+    road = RoadOnMesh(p.road, p.options)
+    theta = road.theta(np.clip(s, p.start.s_m, None))
     S, U = SpatialState, SpatialInput
-    cols = {S.N: np.asarray(trajectory.d_m, dtype=float)[keep], S.XI: xi,
-            S.V: np.asarray(trajectory.v_mps, dtype=float)[keep],
-            S.BETA: np.asarray(trajectory.beta_rad, dtype=float)[keep],
-            S.R: np.asarray(trajectory.yaw_rate_radps, dtype=float)[keep]}
-    ucols = {U.DELTA: np.asarray(trajectory.delta_rad, dtype=float)[keep],
-             U.LAM: np.asarray(trajectory.lam, dtype=float)[keep]}
+    x = np.zeros((len(s), NX))
+    x[:, S.N] = np.asarray(trajectory.d_m, dtype=float)[keep]
+    x[:, S.XI] = np.angle(np.exp(1j * (np.asarray(trajectory.psi_rad, dtype=float)[keep] - theta)))
+    x[:, S.V] = np.asarray(trajectory.v_mps, dtype=float)[keep]
+    x[:, S.BETA] = np.asarray(trajectory.beta_rad, dtype=float)[keep]
+    x[:, S.R] = np.asarray(trajectory.yaw_rate_radps, dtype=float)[keep]
+    u = np.zeros((len(s), NU))
+    u[:, U.DELTA] = np.asarray(trajectory.delta_rad, dtype=float)[keep]
+    u[:, U.LAM] = np.asarray(trajectory.lam, dtype=float)[keep]
+    return Guess("trajectory", s, x, u)
 
-    def states_at(q: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(q), NX))
-        for k, c in cols.items():
-            out[:, k] = np.interp(q, s, c)
-        return out
 
-    def inputs_at(q: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(q), NU))
-        for k, c in ucols.items():
-            out[:, k] = np.interp(q, s, c)
-        return out
-
-    return _assemble(tr, states_at, inputs_at)
+def make_guess(problem: OcpProblem, warm_start=None, manifold=None) -> Guess:
+    """The first guess of a solve: the trajectory ``warm_start`` if given
+    (:func:`trajectory_guess`), else the kind named by ``options.guess``
+    (``manifold``: the ESM for the 'profile' guess; default: loaded or built)."""
+    if warm_start is not None:
+        return trajectory_guess(problem, warm_start)
+    kind = problem.options.guess
+    if kind == "profile":
+        return profile_guess(problem, SteadyStates(manifold) if manifold is not None else None)
+    if kind == "centreline":
+        return centreline_guess(problem)
+    raise OcpError(f"guess '{kind}': allowed {', '.join(GUESS_KINDS)}")

@@ -6,20 +6,24 @@ returns the minimum times as data.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import functools
 import logging
 import math
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
 
 from ocp.errors import OcpError
-from ocp.guess import simple_guess, trajectory_guess
-from ocp.problem import OcpProblem, SpatialInput, SpatialState, LoadIndex
+from ocp.guess import make_guess
+from ocp.problem import NU, NX, NZ, LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from ocp.result import MeshSolution, OcpResult
-from ocp.transcription import RoadOnMesh, Transcription, transcribe
+from ocp.scenario import scenario, scenario_problem  # noqa: F401 (the entry points users call with solve)
+from ocp.transcription import Transcription, transcribe
 from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
@@ -102,20 +106,26 @@ def _extract(tr: Transcription, w: np.ndarray) -> tuple[MeshSolution, Any, float
     return mesh, traj, float(T[0]), float(J_rate[0])
 
 
-def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
+def solve(problem: OcpProblem, warm_start: Any = None, *, manifold: Any = None) -> OcpResult:
     """Minimum time of ``problem`` by direct collocation and Ipopt.
 
     Without a warm start and with ``options.continuation = c > 1``, the
-    problem is first solved on ``N // c`` intervals (same mesh rule, simple
-    guess) and the full mesh is warm-started from that solution (mesh
-    continuation; the result's ``coarse_*`` fields and times include it). If
-    the coarse solve fails, the full mesh starts from the simple guess.
+    problem is first solved on ``N // c`` intervals (same mesh rule, the
+    first guess of ``options.guess``) and the full mesh is warm-started from
+    that solution (mesh continuation; the result's ``coarse_*`` fields and
+    times include it), with its multipliers too when
+    ``options.continuation_duals``. If the coarse solve fails, the full mesh
+    starts from the first guess.
 
     Args:
         problem: the problem description.
-        warm_start: ``None`` (simple guess, see :mod:`ocp.guess`), a
-            :class:`planner.trajectory.Trajectory` with ``s_m``/``d_m``
-            (resampled on the mesh), or an :class:`OcpResult` (its trajectory).
+        warm_start: ``None`` (the first guess of ``options.guess``, see
+            :mod:`ocp.guess`), a :class:`planner.trajectory.Trajectory` with
+            ``s_m``/``d_m`` (resampled on the mesh), or an :class:`OcpResult`
+            (its trajectory).
+        manifold: the ESM of the problem's car and surface, for the
+            'profile' guess (default: :func:`esm.manifold.load_or_build`,
+            from the cache or built).
 
     Returns:
         :class:`OcpResult`; Ipopt failing is reported there
@@ -130,33 +140,166 @@ def solve(problem: OcpProblem, warm_start: Any = None) -> OcpResult:
     c = problem.options.continuation
     n_coarse = problem.n_intervals // c if c > 1 else 0
     if warm_start is not None or n_coarse < COARSE_MIN_INTERVALS:
-        return _solve_mesh(problem, warm_start)
-    coarse = _solve_mesh(problem.with_mesh(n_coarse), None)
+        return _solve_mesh(problem, warm_start, manifold=manifold)
+    coarse = _solve_mesh(problem.with_mesh(n_coarse), None, manifold=manifold)
     log.info("mesh continuation: coarse mesh of %d intervals %s after %d iterations",
              n_coarse, coarse.status, coarse.iterations)
-    fine = _solve_mesh(problem, coarse if coarse.success else None)
+    duals = coarse if coarse.success and problem.options.continuation_duals else None
+    fine = _solve_mesh(problem, coarse if coarse.success else None, duals=duals)
     return dataclasses.replace(fine, build_time_s=fine.build_time_s + coarse.build_time_s,
                                solve_time_s=fine.solve_time_s + coarse.solve_time_s,
-                               coarse_iterations=coarse.iterations, coarse_intervals=n_coarse)
+                               coarse_iterations=coarse.iterations, coarse_intervals=n_coarse,
+                               guess=coarse.guess, guess_time_s=coarse.guess_time_s)
 
 
-def _solve_mesh(problem: OcpProblem, warm_start: Any) -> OcpResult:
+@functools.lru_cache(maxsize=1)
+def _openblas():
+    """casadi's bundled OpenBLAS (the BLAS under MUMPS), or ``None``."""
+    folder = Path(ca.__file__).resolve().parent
+    for path in sorted(folder.glob("*casadi-tp-openblas*")):
+        try:
+            lib = ctypes.CDLL(str(path))
+            lib.openblas_set_num_threads.argtypes = [ctypes.c_int]
+            return lib
+        except (OSError, AttributeError):
+            continue
+    return None
+
+
+def set_blas_threads(threads: int) -> bool:
+    """Set the thread count of casadi's bundled OpenBLAS, the BLAS of the
+    linear solver (MUMPS) inside Ipopt, for this process. With more than one
+    thread the order of its floating-point sums depends on the scheduling,
+    so Ipopt's iterates, and on a long solve its path, can differ between
+    runs and machines. Returns False where no bundled OpenBLAS is found."""
+    lib = _openblas()
+    if lib is None:
+        log.debug("no bundled OpenBLAS found; BLAS threads left as they are")
+        return False
+    lib.openblas_set_num_threads(int(threads))
+    return True
+
+
+class _Progress(ca.Callback):
+    """Ipopt iteration callback that logs the iteration, objective,
+    constraint violation and elapsed time at most every ``every_s`` seconds."""
+
+    def __init__(self, label: str, nx: int, lbg: np.ndarray, ubg: np.ndarray, every_s: float) -> None:
+        ca.Callback.__init__(self)
+        self._label, self._nx, self._ng = label, nx, len(lbg)
+        self._lbg, self._ubg, self._every = lbg, ubg, every_s
+        self.iteration = -1
+        self._t0 = time.perf_counter()
+        self._last = self._t0
+        self.construct("ocp_progress", {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self._nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self._ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.iteration += 1
+        now = time.perf_counter()
+        if now - self._last >= self._every:
+            self._last = now
+            g = np.asarray(arg[ca.nlpsol_out().index("g")], dtype=float).ravel()
+            f = float(arg[ca.nlpsol_out().index("f")])
+            viol = float(np.max(np.maximum(np.maximum(self._lbg - g, g - self._ubg), 0.0), initial=0.0))
+            log.info("OCP '%s': iteration %d, objective %.4f s, infeasibility %.2e, %.0f s", self._label,
+                     self.iteration, f, viol, now - self._t0)
+        return [0]
+
+
+def _dual_start(tr: Transcription, coarse: OcpResult) -> tuple[np.ndarray, np.ndarray] | None:
+    """Multipliers of a coarse solution carried onto ``tr``'s mesh: each fine
+    interval takes the multipliers of the coarse interval holding its
+    midpoint, scaled by the ratio of the interval lengths (the constraints
+    of an interval scale with its length); the node variables' bound
+    multipliers are taken from the nearest coarse node."""
+    if coarse.lam_g is None or coarse.lam_x is None:
+        return None
+    s_c = np.asarray(coarse.mesh.s_m, dtype=float)
+    Nc, N, d = len(s_c) - 1, tr.N, tr.d
+    ng = tr.lbg.size // N
+    if coarse.lam_g.size != Nc * ng:
+        return None
+    mid = 0.5 * (tr.s_nodes[:-1] + tr.s_nodes[1:])
+    k = np.clip(np.searchsorted(s_c, mid, side="right") - 1, 0, Nc - 1)
+    ratio = (np.diff(tr.s_nodes) / np.diff(s_c)[k])[:, None]
+    lam_g = (coarse.lam_g.reshape(Nc, ng)[k] * ratio).ravel()
+    # bound multipliers, block by block (x nodes, xc, u[, z]) as laid out by Transcription.pack
+    nodes_c = np.clip(np.searchsorted(s_c, tr.s_nodes), 0, Nc)
+    lx = np.asarray(coarse.lam_x, dtype=float)
+    off_c = {"x": 0, "xc": NX * (Nc + 1)}
+    off_c["u"] = off_c["xc"] + NX * Nc * d
+    off_c["z"] = off_c["u"] + NU * Nc
+    x_blk = lx[:off_c["xc"]].reshape(Nc + 1, NX)[nodes_c]
+    xc_blk = lx[off_c["xc"]:off_c["u"]].reshape(Nc, d, NX)[k] * ratio[:, :, None]
+    u_blk = lx[off_c["u"]:off_c["z"]].reshape(Nc, NU)[k] * ratio
+    parts = [x_blk.ravel(), xc_blk.ravel(), u_blk.ravel()]
+    if tr.algebraic_loads:
+        z_blk = lx[off_c["z"]:off_c["z"] + NZ * Nc * d].reshape(Nc, d, NZ)[k] * ratio[:, :, None]
+        parts.append(z_blk.ravel())
+    lam_x = np.concatenate(parts)
+    if lam_x.size != tr.n_variables:
+        return None
+    return lam_x, lam_g
+
+
+def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = None,
+                manifold: Any = None) -> OcpResult:
     """One transcription and Ipopt run of ``problem`` (see :func:`solve`)."""
     t0 = time.perf_counter()
     tr = transcribe(problem)
     opts = _ipopt_options(problem)
+    dual0 = _dual_start(tr, duals) if duals is not None else None
+    if dual0 is not None:
+        opts["ipopt"] = {**opts["ipopt"], "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                         "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-5}
+    progress = None
+    if problem.options.progress_every_s > 0:
+        progress = _Progress(str(problem.road.name), tr.n_variables, tr.lbg, tr.ubg,
+                             problem.options.progress_every_s)
+        opts["iteration_callback"] = progress
     solver = ca.nlpsol("ocp", "ipopt", tr.nlp, {**opts, **tr.derivatives})
     if isinstance(warm_start, OcpResult):
         warm_start = warm_start.trajectory
-    w0 = simple_guess(tr) if warm_start is None else trajectory_guess(tr, warm_start)
+    guess = make_guess(problem, warm_start, manifold=manifold)
+    w0 = tr.initial_point(guess)
     build_time = time.perf_counter() - t0
-    log.info("OCP '%s': %d intervals, %d variables, %d constraints; built in %.2f s; Ipopt running",
-             problem.road.name, tr.N, tr.n_variables, tr.n_constraints, build_time)
+    log.info("OCP '%s': %d intervals, %d variables, %d constraints; %s guess (%.2f s); built in %.2f s; "
+             "Ipopt running", problem.road.name, tr.N, tr.n_variables, tr.n_constraints, guess.kind,
+             guess.time_s, build_time)
+    set_blas_threads(problem.options.blas_threads)
     t1 = time.perf_counter()
+    args = {"x0": w0, "lbx": tr.lbx, "ubx": tr.ubx, "lbg": tr.lbg, "ubg": tr.ubg}
+    if dual0 is not None:
+        args["lam_x0"], args["lam_g0"] = dual0
+    lam_x = lam_g = None
     try:
-        sol = solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
+        sol = solver(**args)
         stats = solver.stats()
         w = np.asarray(sol["x"], dtype=float).ravel()
+        lam_x = np.asarray(sol["lam_x"], dtype=float).ravel()
+        lam_g = np.asarray(sol["lam_g"], dtype=float).ravel()
     except RuntimeError as exc:       # evaluation errors surface as exceptions in some builds
         stats = {"return_status": f"Error: {exc}".splitlines()[0], "success": False, "iter_count": 0}
         w = w0
@@ -166,12 +309,13 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any) -> OcpResult:
     mesh, traj, T, J_rate = _extract(tr, w)
     resolved = problem.to_dict()
     resolved["mesh_s_m"] = tr.s_nodes.tolist()
-    resolved["ipopt_resolved"] = opts
+    resolved["ipopt_resolved"] = {k: v for k, v in opts.items() if k != "iteration_callback"}
     iterations = 0 if status == "Invalid_Option" else int(stats.get("iter_count", 0))   # not set then
     result = OcpResult(status=status, success=success, iterations=iterations,
                        solve_time_s=solve_time, build_time_s=build_time,
                        min_time_s=T if success else None, last_iterate_time_s=T, rate_penalty_s=J_rate,
-                       trajectory=traj, mesh=mesh, problem=resolved, w_opt=w)
+                       trajectory=traj, mesh=mesh, problem=resolved, w_opt=w, guess=guess.kind,
+                       guess_time_s=float(guess.time_s), lam_g=lam_g, lam_x=lam_x)
     if success:
         log.info("OCP '%s': %s after %d iterations in %.2f s; time %.4f s",
                  problem.road.name, status, result.iterations, solve_time, T)
@@ -228,24 +372,3 @@ def mesh_study(problem: OcpProblem, factors: Sequence[int] = (1, 2, 4),
                      min_time_s=[r.min_time_s if r.success else float("nan") for r in results],
                      status=[r.status for r in results],
                      solve_time_s=[r.solve_time_s for r in results], results=results)
-
-
-def scenario(track: str, *, v0_mps: float | None = None, n_intervals: int | None = None,
-             d0_m: float = 0.0, settings: Any = None, s0_m: float = 0.0) -> OcpProblem:
-    """The reference-scenario problem on a track (shipped name or file).
-
-    Start at ``s = s0_m`` (default 0), lateral offset ``d0_m`` (0: the centreline), heading
-    along the road, ``beta = r = 0``, speed ``v0_mps`` (default 12 m/s open,
-    13 m/s closed); end at the finish line, or after one lap of a closed track.
-
-    Raises:
-        planner.errors.RoadError: unknown or malformed track.
-    """
-    from planner.road import load_road
-    from ocp.problem import scenario_problem
-
-    problem = scenario_problem(load_road(track), v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
-                               s0_m=s0_m)
-    if d0_m:
-        problem = dataclasses.replace(problem, start=dataclasses.replace(problem.start, n_m=float(d0_m)))
-    return problem

@@ -23,6 +23,9 @@ from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, sche
 from esm.common.errors import ConfigError
 from esm.params import Surface, Vehicle, load_surface, load_vehicle
 from ocp.errors import OcpError
+import casadi as ca
+import numpy as np
+
 from planner.road import RoadLike
 
 
@@ -49,6 +52,11 @@ class LoadIndex(enum.IntEnum):
     FZF = 0     # N, front axle load
     FZR = 1     # N, rear axle load
 
+
+#: Sizes of the state, input and load vectors.
+NX = len(SpatialState)
+NU = len(SpatialInput)
+NZ = len(LoadIndex)
 
 #: Default start speeds of the reference scenarios (MODEL.md section 4), m/s.
 DEFAULT_V0_OPEN_MPS = 12.0
@@ -115,6 +123,8 @@ class IpoptOptions:
                                              doc="factor of the monotone barrier decrease")
     linear_solver: str = field(str, required=False, default="mumps", doc="sparse linear solver")
     print_level: int = field(int, required=False, default=0, low=0, high=12, doc="Ipopt output level")
+    max_wall_time: float = field(float, "s", required=False, default=1e20, positive=True,
+                                 doc="wall-clock limit of one Ipopt run (status Maximum_WallTime_Exceeded)")
 
     def as_ipopt(self) -> dict[str, Any]:
         """Options dict for ``casadi.nlpsol(..., {'ipopt': ...})``."""
@@ -160,6 +170,28 @@ class OcpOptions:
     continuation: int = field(int, required=False, default=1, low=1,
                               doc="mesh continuation: first solve N // continuation intervals and "
                                   "warm-start from them (1: off)")
+    continuation_duals: bool = field(bool, required=False, default=False,
+                                     doc="mesh continuation also carries the coarse multipliers onto the "
+                                         "fine mesh, with Ipopt's warm-start options set")
+    guess: str = field(str, required=False, default="profile", choices=("centreline", "profile"),
+                       doc="first guess without a warm start: a smooth racing line with the ESM's "
+                           "speeds and side-slips ('profile'), or the centreline with a "
+                           "curvature-limited speed ('centreline'); see ocp.guess")
+    guess_line_ds_m: float = field(float, "m", required=False, default=2.0, positive=True,
+                                   doc="station spacing of the profile guess's racing line")
+    guess_line_margin_m: float = field(float, "m", required=False, default=0.5, low=0.0,
+                                       doc="clearance of the profile guess's footprint from the edges")
+    guess_accel_share: float = field(float, required=False, default=0.8, positive=True, high=1.0,
+                                     doc="share of the straight-line traction limit the profile guess uses")
+    guess_brake_share: float = field(float, required=False, default=0.7, positive=True, high=1.0,
+                                     doc="share of the sliding deceleration limit (esm.limits) the profile "
+                                         "guess brakes with")
+    blas_threads: int = field(int, required=False, default=1, low=1, high=64,
+                              doc="threads of the BLAS under the linear solver (1: the same iterates on "
+                                  "every machine and run)")
+    progress_every_s: float = field(float, "s", required=False, default=5.0, low=0.0,
+                                    doc="log the iteration, objective, infeasibility and elapsed time at "
+                                        "most this often during a solve (0: never)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,7 +234,7 @@ class OcpProblem:
         s_end_m: arc length to reach, m (for a closed road at most one lap
             beyond ``start.s_m``).
         n_intervals: mesh size N (intervals in s, distributed by the mesh
-            rule of ``options``; :func:`scenario_problem` picks it from that
+            rule of ``options``; :func:`ocp.scenario.scenario_problem` picks it from that
             rule unless given).
         weights: cost weights.
         options: transcription options.
@@ -245,52 +277,56 @@ class OcpProblem:
         }
 
 
-def default_mesh_size(length_m: float, ds_m: float = 1.0) -> int:
-    """Mesh size giving intervals of about ``ds_m`` metres (at least 10)."""
-    return max(10, int(math.ceil(length_m / ds_m)))
+class RoadOnMesh:
+    """The road evaluated where the transcription needs it (closed roads wrap)."""
 
+    def __init__(self, road: RoadLike, options: OcpOptions) -> None:
+        self.road = road
+        self.closed = bool(road.closed)
+        self.length_m = float(road.length_m)
+        self._exact = {"kappa": road.kappa, "w_left": road.w_left, "w_right": road.w_right}
+        self._interp = None
+        if options.road_eval == "interpolant":
+            smp = road.sample(options.road_sample_ds_m)
+            grid = [np.asarray(smp.s_m, dtype=float)]
+            self._interp = {
+                "kappa": ca.interpolant("kappa", "linear", grid, np.asarray(smp.kappa_1pm, dtype=float)),
+                "w_left": ca.interpolant("w_left", "linear", grid, np.asarray(smp.w_left_m, dtype=float)),
+                "w_right": ca.interpolant("w_right", "linear", grid, np.asarray(smp.w_right_m, dtype=float)),
+            }
 
-def accurate_mesh_size(problem: "OcpProblem") -> int:
-    """Mesh size the mesh rule of ``problem.options`` asks for
-    (:func:`ocp.transcription.mesh_density`; at least 10): with the default
-    ``mesh: time`` rule, one interval per ``mesh_dt_s`` of guessed travel time."""
-    from ocp.transcription import default_intervals
+    def wrap(self, s: np.ndarray) -> np.ndarray:
+        """Arc length on the road's own range (modulo the length if closed), m."""
+        s = np.asarray(s, dtype=float)
+        if self.closed:
+            return np.mod(s, self.length_m)
+        return np.clip(s, 0.0, self.length_m)
 
-    return default_intervals(problem)
+    def _eval(self, name: str, s: np.ndarray) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        sw = self.wrap(s)
+        if self._interp is not None:
+            return np.asarray(self._interp[name](sw.ravel())).reshape(s.shape)
+        return np.asarray(self._exact[name](sw), dtype=float).reshape(s.shape)
 
+    def kappa(self, s: np.ndarray) -> np.ndarray:
+        """Curvature, 1/m, left positive."""
+        return self._eval("kappa", s)
 
-def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals: int | None = None,
-                     vehicle: str | Path | Vehicle = "reference_car",
-                     surface: str | Path | Surface = "gravel",
-                     settings: OcpSettings | None = None, s0_m: float = 0.0) -> OcpProblem:
-    """The reference-scenario problem on ``road`` (MODEL.md section 4).
+    def w_left(self, s: np.ndarray) -> np.ndarray:
+        """Width left of the centreline, m."""
+        return self._eval("w_left", s)
 
-    Start at arc length ``s0_m`` (default 0) on the centreline, heading along
-    the road, ``beta = r = 0``, speed ``v0_mps`` (default 12 m/s on an open
-    road, 13 m/s on a closed one); the end is the finish line of an open road,
-    or one full lap of a closed one (back at ``s0_m``).
+    def w_right(self, s: np.ndarray) -> np.ndarray:
+        """Width right of the centreline, m."""
+        return self._eval("w_right", s)
 
-    Raises:
-        OcpError: ``s0_m`` not a finite arc length on the road (before the
-            finish line of an open road; within one lap of a closed one).
-    """
-    closed = bool(road.closed)
-    if v0_mps is None:
-        v0_mps = DEFAULT_V0_CLOSED_MPS if closed else DEFAULT_V0_OPEN_MPS
-    s_finish = float(road.length_m) if closed else float(road.finish_s_m)
-    s0 = float(s0_m)
-    if not (math.isfinite(s0) and 0.0 <= s0 < (road.length_m if closed else s_finish)):
-        raise OcpError(f"s0 = {s0_m} m: the start must lie on the road, in [0, "
-                       f"{road.length_m if closed else s_finish:.3f}) m")
-    s_end = s0 + float(road.length_m) if closed else s_finish
-    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
-    surf = surface if isinstance(surface, Surface) else load_surface(surface)
-    settings = settings or OcpSettings()
-    problem = OcpProblem(
-        vehicle=veh, surface=surf, road=road,
-        start=StartState(s_m=s0, v_mps=float(v0_mps)),
-        s_end_m=s_end, n_intervals=int(n_intervals) if n_intervals is not None else 10,
-        weights=settings.weights, options=settings.options, ipopt=settings.ipopt)
-    if n_intervals is None:
-        problem = problem.with_mesh(accurate_mesh_size(problem))
-    return problem
+    def theta(self, s: np.ndarray) -> np.ndarray:
+        """Heading of the centreline, rad (unwrapped along ``s``)."""
+        th = np.asarray(self.road.theta(self.wrap(s)), dtype=float)
+        return np.unwrap(th) if th.ndim == 1 and th.size > 1 else th
+
+    def to_cartesian(self, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Global position of ``(s, d)``, m."""
+        x, y = self.road.to_cartesian(self.wrap(s), np.asarray(d, dtype=float))
+        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)

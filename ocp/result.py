@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import io
 from pathlib import Path
 from typing import Any
@@ -78,6 +79,9 @@ _ADVICE = {
         "raise the iteration limit (settings file: ipopt: {max_iter: ...}), or try another mesh "
         "size (--N)",
     "Maximum_CpuTime_Exceeded": "allow more time, or try a coarser mesh (--N)",
+    "Maximum_WallTime_Exceeded":
+        "the solve ran into its wall-clock limit (--max-wall-time, or ipopt: {max_wall_time: ...}): "
+        "allow more time, try another first guess (--guess), or a coarser mesh (--N)",
     "Infeasible_Problem_Detected":
         "the start may be infeasible for the road ahead (too fast into the first corner, or too close "
         "to an edge): try a lower --v0 or a start on the centreline; check the track widths",
@@ -129,6 +133,12 @@ class OcpResult:
             continuation (0 without one); ``build_time_s`` and
             ``solve_time_s`` include that solve.
         coarse_intervals: mesh size of that coarse solve (0 without one).
+        guess: kind of the first guess ('centreline', 'profile', 'trajectory';
+            with a mesh continuation, the coarse solve's).
+        guess_time_s: the first guess's own travel time to the end, s
+            (``nan`` if unknown).
+        lam_g: constraint multipliers of the last iterate (for warm starts).
+        lam_x: bound multipliers of the last iterate (for warm starts).
     """
 
     status: str
@@ -145,6 +155,10 @@ class OcpResult:
     w_opt: np.ndarray = dataclasses.field(repr=False, default=None)
     coarse_iterations: int = 0
     coarse_intervals: int = 0
+    guess: str = "centreline"
+    guess_time_s: float = float("nan")
+    lam_g: np.ndarray = dataclasses.field(repr=False, default=None)
+    lam_x: np.ndarray = dataclasses.field(repr=False, default=None)
 
     @property
     def advice(self) -> str:
@@ -174,6 +188,8 @@ class OcpResult:
             "build_time_s": self.build_time_s,
             "coarse_intervals": self.coarse_intervals,
             "coarse_iterations": self.coarse_iterations,
+            "guess": self.guess,
+            "guess_time_s": self.guess_time_s if math.isfinite(self.guess_time_s) else None,
             "advice": self.advice,
             "max_abs_beta_rad": self.max_abs_beta_rad,
             "drift_time_share": traj.drift_time_share(0.4),

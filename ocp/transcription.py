@@ -29,15 +29,10 @@ Curvature and widths enter at the collocation points only, whose ``s`` are
 fixed by the mesh, so they are numbers evaluated from the road (exactly,
 or from CasADi linear interpolants of ``road.sample``; option ``road_eval``).
 
-Mesh (:func:`build_mesh`): by default the nodes split the *guessed travel
-time* into equal parts (option ``mesh: time``): the local interval length is
-``v_guess(s) * mesh_dt_s``, clipped to ``[mesh_ds_min_m, mesh_ds_max_m]``,
-with ``v_guess`` the curvature-limited speed profile of the initial guess,
-so the intervals are short in tight corners and braking zones and long on
-straights. :func:`mesh_density` is that rule; its integral over the
-manoeuvre is the default mesh size. ``mesh: uniform`` gives equal lengths.
-Nodes are then moved onto curvature discontinuities (``snap_to_breaks``) so
-that no interval straddles a straight-to-arc joint.
+Mesh: the nodes come from :func:`ocp.mesh.mesh_nodes` (intervals of equal
+guessed travel time by default, nodes on curvature breaks). The first
+guess of the decision vector is an :class:`ocp.guess.Guess`, a function of
+``s`` turned into the scaled vector by :meth:`Transcription.initial_point`.
 
 Assembly: every interval contributes the same small set of constraints and
 one term of the time, as a function of its own variables only (its start
@@ -64,19 +59,16 @@ import math
 import casadi as ca
 import numpy as np
 
-from esm.limits import longitudinal_limits, traction_braking_passes
 from esm.common.sparse_assembly import ccs_union as _ccs, scatter_matrix as _scatter
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
-from ocp.problem import LoadIndex, OcpOptions, OcpProblem, SpatialInput, SpatialState
-from planner.road import RoadLike
+from ocp.guess import Guess
+from ocp.mesh import mesh_nodes
+from ocp.problem import NU, NX, NZ, LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from planner.road.footprint import corner_offsets
 
 log = logging.getLogger(__name__)
 
-NX = len(SpatialState)
-NU = len(SpatialInput)
-NZ = len(LoadIndex)
 #: Share of an interval by which the right-end collocation point is moved
 #: inside the interval when the road is evaluated there (left limit at a break).
 _INSIDE = 1e-7
@@ -169,186 +161,6 @@ def point_function(problem: OcpProblem) -> ca.Function:
                        ["x", "u", "z", "kappa"], ["dx_ds", "dt_ds", "load_res", "corners", "course"])
 
 
-class RoadOnMesh:
-    """The road evaluated where the transcription needs it (closed roads wrap)."""
-
-    def __init__(self, road: RoadLike, options: OcpOptions) -> None:
-        self.road = road
-        self.closed = bool(road.closed)
-        self.length_m = float(road.length_m)
-        self._exact = {"kappa": road.kappa, "w_left": road.w_left, "w_right": road.w_right}
-        self._interp = None
-        if options.road_eval == "interpolant":
-            smp = road.sample(options.road_sample_ds_m)
-            grid = [np.asarray(smp.s_m, dtype=float)]
-            self._interp = {
-                "kappa": ca.interpolant("kappa", "linear", grid, np.asarray(smp.kappa_1pm, dtype=float)),
-                "w_left": ca.interpolant("w_left", "linear", grid, np.asarray(smp.w_left_m, dtype=float)),
-                "w_right": ca.interpolant("w_right", "linear", grid, np.asarray(smp.w_right_m, dtype=float)),
-            }
-
-    def wrap(self, s: np.ndarray) -> np.ndarray:
-        """Arc length on the road's own range (modulo the length if closed), m."""
-        s = np.asarray(s, dtype=float)
-        if self.closed:
-            return np.mod(s, self.length_m)
-        return np.clip(s, 0.0, self.length_m)
-
-    def _eval(self, name: str, s: np.ndarray) -> np.ndarray:
-        s = np.asarray(s, dtype=float)
-        sw = self.wrap(s)
-        if self._interp is not None:
-            return np.asarray(self._interp[name](sw.ravel())).reshape(s.shape)
-        return np.asarray(self._exact[name](sw), dtype=float).reshape(s.shape)
-
-    def kappa(self, s: np.ndarray) -> np.ndarray:
-        """Curvature, 1/m, left positive."""
-        return self._eval("kappa", s)
-
-    def w_left(self, s: np.ndarray) -> np.ndarray:
-        """Width left of the centreline, m."""
-        return self._eval("w_left", s)
-
-    def w_right(self, s: np.ndarray) -> np.ndarray:
-        """Width right of the centreline, m."""
-        return self._eval("w_right", s)
-
-    def theta(self, s: np.ndarray) -> np.ndarray:
-        """Heading of the centreline, rad (unwrapped along ``s``)."""
-        th = np.asarray(self.road.theta(self.wrap(s)), dtype=float)
-        return np.unwrap(th) if th.ndim == 1 and th.size > 1 else th
-
-    def to_cartesian(self, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Global position of ``(s, d)``, m."""
-        x, y = self.road.to_cartesian(self.wrap(s), np.asarray(d, dtype=float))
-        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-
-
-def curvature_breaks(road: RoadOnMesh, s0: float, s1: float, ds_m: float, tol_1pm: float) -> list[tuple[float, float]]:
-    """Discontinuities of the curvature in ``(s0, s1)``: ``[(s_m, jump_1pm)]``.
-
-    A jump between two samples ``ds_m`` apart counts when it exceeds
-    ``tol_1pm`` and four times the jumps either side (a step, not a steep
-    but smooth change); its position is refined by bisection to 1e-9 m.
-    """
-    n = max(3, int(math.ceil((s1 - s0) / ds_m)) + 1)
-    s = np.linspace(s0, s1, n)
-    k = road.kappa(s)
-    dk = np.abs(np.diff(k))
-    out = []
-    for i in np.nonzero(dk > tol_1pm)[0]:
-        left = dk[i - 1] if i > 0 else 0.0
-        right = dk[i + 1] if i + 1 < len(dk) else 0.0
-        if dk[i] <= 4.0 * max(left, right):
-            continue
-        a, b = s[i], s[i + 1]
-        ka = k[i]
-        for _ in range(60):
-            if b - a < 1e-9:
-                break
-            m = 0.5 * (a + b)
-            if abs(road.kappa(np.array([m]))[0] - ka) < 0.5 * dk[i]:
-                a = m
-            else:
-                b = m
-        out.append((0.5 * (a + b), float(dk[i])))
-    return out
-
-
-def speed_profile(s_m: np.ndarray, kappa_1pm: np.ndarray, v0_mps: float, vehicle, surface,
-                  lat_acc_g: float) -> np.ndarray:
-    """Curvature-limited speed (m/s) at the increasing arc lengths ``s_m``,
-    starting at ``v0_mps``, with forward (traction) and backward (braking) passes."""
-    g = vehicle.gravity_mps2
-    with np.errstate(divide="ignore"):
-        v_lim = np.sqrt(lat_acc_g * g / np.maximum(np.abs(kappa_1pm), 1e-12))
-    v_lim = np.clip(v_lim, vehicle.v_min_mps, vehicle.v_max_mps)
-    lim = longitudinal_limits(vehicle, surface)
-    v = traction_braking_passes(s_m, v_lim, v0_mps, 0.8 * lim.accel_max_mps2, 0.8 * lim.brake_max_mps2,
-                                hold_start=True)
-    return np.clip(v, vehicle.v_min_mps, vehicle.v_max_mps)
-
-
-@dataclasses.dataclass(frozen=True)
-class MeshDensity:
-    """Target interval length along the manoeuvre.
-
-    Attributes:
-        s_m: stations, m (increasing, from the start to the end).
-        ds_m: target interval length at each station, m.
-        cumulative: running integral of ``1 / ds_m`` (intervals so far), -.
-    """
-
-    s_m: np.ndarray
-    ds_m: np.ndarray
-    cumulative: np.ndarray
-
-    @property
-    def intervals(self) -> float:
-        """Number of intervals the density asks for over the whole manoeuvre."""
-        return float(self.cumulative[-1])
-
-    def nodes(self, n_intervals: int) -> np.ndarray:
-        """``n_intervals + 1`` nodes, m, splitting the density into equal parts."""
-        q = np.linspace(0.0, self.cumulative[-1], int(n_intervals) + 1)
-        s = np.interp(q, self.cumulative, self.s_m)
-        s[0], s[-1] = self.s_m[0], self.s_m[-1]
-        return s
-
-
-def mesh_density(problem: OcpProblem, road: RoadOnMesh | None = None) -> MeshDensity:
-    """The mesh rule of ``problem.options`` (module doc) on its manoeuvre.
-
-    ``mesh: time``: ``ds(s) = clip(v_guess(s) mesh_dt_s, mesh_ds_min_m,
-    mesh_ds_max_m)``; ``mesh: uniform``: ``ds = mesh_ds_max_m`` everywhere.
-    """
-    opts = problem.options
-    road = road or RoadOnMesh(problem.road, opts)
-    s0, s1 = problem.start.s_m, problem.s_end_m
-    count = max(50, int(math.ceil((s1 - s0) / min(opts.road_sample_ds_m, 0.5))) + 1)
-    s = np.linspace(s0, s1, count)
-    if opts.mesh == "uniform":
-        ds = np.full(count, opts.mesh_ds_max_m)
-    else:
-        v = speed_profile(s, road.kappa(s), problem.start.v_mps, problem.vehicle, problem.surface,
-                          opts.guess_lat_acc_g)
-        ds = np.clip(v * opts.mesh_dt_s, opts.mesh_ds_min_m, opts.mesh_ds_max_m)
-    rho = 1.0 / ds
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(s))])
-    return MeshDensity(s_m=s, ds_m=ds, cumulative=cum)
-
-
-def default_intervals(problem: OcpProblem) -> int:
-    """Mesh size the mesh rule of ``problem.options`` asks for (at least 10)."""
-    return max(10, int(math.ceil(mesh_density(problem).intervals - 1e-9)))
-
-
-def build_mesh(problem: OcpProblem, road: RoadOnMesh) -> np.ndarray:
-    """Mesh nodes in s (N+1,), m: ``N = problem.n_intervals`` intervals
-    distributed by :func:`mesh_density`, with nodes moved onto curvature
-    breaks when ``options.snap_to_breaks`` (each moved node keeps both its
-    intervals at least half their unmoved length)."""
-    N = problem.n_intervals
-    s0, s1 = problem.start.s_m, problem.s_end_m
-    nodes = mesh_density(problem, road).nodes(N)
-    if not problem.options.snap_to_breaks:
-        return nodes
-    h_min = float(np.min(np.diff(nodes)))
-    moved = np.zeros(N + 1, dtype=bool)
-    breaks = curvature_breaks(road, s0, s1, min(problem.options.road_sample_ds_m, h_min / 2),
-                              problem.options.break_tol_1pm)
-    for s_b, _ in sorted(breaks, key=lambda b: -b[1]):
-        j = int(np.argmin(np.abs(nodes - s_b)))
-        if j == 0 or j == N or moved[j]:
-            continue
-        if s_b - nodes[j - 1] >= 0.5 * (nodes[j] - nodes[j - 1]) and \
-                nodes[j + 1] - s_b >= 0.5 * (nodes[j + 1] - nodes[j]):
-            nodes[j] = s_b
-            moved[j] = True
-    log.debug("mesh: %d intervals, %d nodes moved onto curvature breaks", N, int(moved.sum()))
-    return nodes
-
-
 @dataclasses.dataclass
 class Transcription:
     """The NLP of one problem: CasADi solver inputs and the variable layout.
@@ -428,6 +240,25 @@ class Transcription:
         if "z" in out:
             out["z"] = out["z"].reshape(self.N, self.d, NZ)
         return out
+
+    def initial_point(self, guess: Guess) -> np.ndarray:
+        """Scaled decision vector of ``guess``: its states at the nodes and
+        collocation points, its inputs at the interval midpoints, the start
+        node set to the problem's start state, the axle loads from the exact
+        load transfer of the model at those states and inputs (so the
+        algebraic equations hold), all clipped into the variable bounds."""
+        S, U, Z = SpatialState, SpatialInput, LoadIndex
+        x = guess.states_at(self.s_nodes)
+        x[0] = self.problem.start.vector()
+        xc = guess.states_at(self.s_coll.ravel()).reshape(self.N, self.d, NX)
+        u = guess.inputs_at(0.5 * (self.s_nodes[:-1] + self.s_nodes[1:]))
+        uc = np.repeat(u[:, None, :], self.d, axis=1)
+        p = self.problem
+        dyn = dynamics(p.vehicle, p.surface, xc[..., S.V], xc[..., S.BETA], xc[..., S.R],
+                       uc[..., U.DELTA], uc[..., U.LAM])
+        z = np.empty(xc.shape[:-1] + (NZ,))
+        z[..., Z.FZF], z[..., Z.FZR] = dyn.Fzf, dyn.Fzr
+        return np.clip(self.pack(x, xc, u, z), self.lbx, self.ubx)
 
     def loads(self, w: np.ndarray) -> np.ndarray:
         """Axle loads at the collocation points (N, d, NZ), N."""
@@ -549,7 +380,7 @@ def transcribe(problem: OcpProblem) -> Transcription:
     road = RoadOnMesh(problem.road, opts)
     coll = collocation(opts.scheme, opts.degree)
     N, d = problem.n_intervals, opts.degree
-    s_nodes = build_mesh(problem, road)
+    s_nodes = mesh_nodes(problem, road)
     h = np.diff(s_nodes)
     s_coll = s_nodes[:-1, None] + h[:, None] * coll.tau[None, :]
     s_eval = s_nodes[:-1, None] + h[:, None] * np.minimum(coll.tau, 1.0 - _INSIDE)[None, :]

@@ -37,8 +37,10 @@ def gravel():
 
 
 @pytest.fixture(scope="session")
-def manifold(vehicle, gravel, tmp_path_factory):
-    return load_or_build(vehicle, gravel, cache_dir=tmp_path_factory.mktemp("esm_cache"))
+def manifold(vehicle, gravel, _private_cache):
+    """The reference ESM, in the session's private default cache (where
+    every library call that loads it by default finds it too)."""
+    return load_or_build(vehicle, gravel)
 
 
 @pytest.fixture(scope="session")

@@ -59,7 +59,8 @@ def _body(argv: Sequence[str] | None) -> int:
     if refine_config is not None:
         load_planner_config(refine_config)          # a bad file is exit 2 before any drive
     comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
-                          s0_m=args.s0, vehicle=args.vehicle, surface=args.surface, refine_config=refine_config)
+                          s0_m=args.s0, vehicle=args.vehicle, surface=args.surface, refine_config=refine_config,
+                          guess=args.guess, max_wall_time_s=args.max_wall_time)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")

@@ -3,6 +3,7 @@
     python -m ocp.solve --track NAME|FILE [--v0 MPS] [--N INT] [--out DIR]
                         [--d0 M] [--config SETTINGS.yaml]
                         [--vehicle NAME|FILE] [--surface NAME|FILE]
+                        [--guess centreline|profile|planner] [--max-wall-time S]
 
 Writes ``DIR/summary.json`` (``min_time_s``, ``solver_status``, ``N``,
 ``solve_time_s``, ``max_abs_beta_rad``, ...), ``DIR/trajectory.csv``
@@ -19,7 +20,7 @@ from pathlib import Path
 from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
-from ocp.cli import scenario_parser, with_car_and_surface
+from ocp.cli import planner_warm_start, scenario_parser, with_car_and_surface, with_solve_flags
 
 PROG = "ocp.solve"
 
@@ -41,8 +42,9 @@ def _body(argv: Sequence[str] | None) -> int:
     settings = load_settings(args.config) if args.config is not None else None
     problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings,
                        s0_m=args.s0)
-    problem = with_car_and_surface(problem, args.vehicle, args.surface)
-    result = solve(problem)
+    problem = with_solve_flags(with_car_and_surface(problem, args.vehicle, args.surface), args)
+    warm = planner_warm_start(problem, args.track, args.vehicle, args.surface) if args.guess == "planner" else None
+    result = solve(problem, warm_start=warm)
     out = args.out if args.out is not None else Path("out") / "ocp" / str(problem.road.name)
     save_result(result, out)
     if not result.success:

@@ -326,7 +326,8 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
 def _ocp_columns(task: SweepTask, row: dict[str, Any], road: Any, vehicle: Any, surface: Any) -> dict[str, Any]:
     """OCP figures of the task's scenario (from the objects of the drive)."""
     from ocp.optimize import solve
-    from ocp.problem import load_settings, scenario_problem
+    from ocp.problem import load_settings
+    from ocp.scenario import scenario_problem
 
     t0 = time.perf_counter()
     try:
@@ -334,7 +335,7 @@ def _ocp_columns(task: SweepTask, row: dict[str, Any], road: Any, vehicle: Any, 
         problem = scenario_problem(road, v0_mps=task.v0_mps, n_intervals=task.n_intervals,
                                    vehicle=vehicle, surface=surface, settings=settings,
                                    s0_m=task.s0_m)
-        res = solve(problem)
+        res = solve(problem, manifold=_manifold(vehicle, surface, task.cache_dir))
     except Exception as exc:
         log.info("OCP of task %s raised: %s", task.label(), exc)
         return {"ocp_status": "error", "error": "ocp: " + _fmt_exc(exc), "ocp_wall_s": time.perf_counter() - t0}

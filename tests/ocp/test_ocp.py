@@ -15,10 +15,11 @@ from esm.model import StateIndex
 from esm.simulate import simulate
 from ocp.errors import OcpError
 from ocp.optimize import check_problem, mesh_study, scenario, solve
-from ocp.problem import (IpoptOptions, OcpProblem, StartState, accurate_mesh_size,
-                         load_settings, scenario_problem)
+from ocp.mesh import mesh_density, mesh_size
+from ocp.problem import IpoptOptions, OcpProblem, StartState, load_settings
+from ocp.scenario import scenario_problem
 from ocp.result import save_result
-from ocp.transcription import corner_offsets, mesh_density, transcribe
+from ocp.transcription import corner_offsets, transcribe
 from planner.road import load_road, straight_road
 
 #: The independent figure of MODEL.md section 4 for ``uturn``, s.
@@ -211,7 +212,7 @@ def test_closed_track_problem_is_a_full_lap():
     road = load_road("mixed_circuit")
     prob = scenario_problem(road)
     assert prob.start.v_mps == 13.0 and prob.s_end_m == pytest.approx(road.length_m)
-    assert prob.n_intervals == accurate_mesh_size(prob)
+    assert prob.n_intervals == mesh_size(prob)
     check_problem(prob)
 
 
@@ -285,7 +286,7 @@ def test_time_mesh_is_finer_where_the_guess_is_slow(uturn_problem):
     assert np.median(h[arc]) == pytest.approx(v_arc * opts.mesh_dt_s, rel=0.1)
     assert uturn_problem.n_intervals == math.ceil(dens.intervals)
     uniform = dataclasses.replace(uturn_problem, options=dataclasses.replace(opts, mesh="uniform"))
-    assert accurate_mesh_size(uniform) == math.ceil(uniform.length_m / opts.mesh_ds_max_m)
+    assert mesh_size(uniform) == math.ceil(uniform.length_m / opts.mesh_ds_max_m)
 
 
 def test_mesh_continuation_reaches_the_same_optimum(uturn_problem, uturn_solution):
