@@ -247,7 +247,7 @@ def racing_line(problem: OcpProblem, ds_m: float | None = None,
     lo[:2] = hi[:2] = p.start.n_m
     qp = ca.conic("racing_line", "osqp", {"h": H.sparsity(), "a": ca.Sparsity(0, m)},
                   {"print_time": False, "error_on_fail": False,
-                   "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 20000,
+                   "osqp": {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 20000,
                             "polish": True}})
     sol = qp(h=H, g=g, lbx=lo, ubx=hi)
     n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
