@@ -26,6 +26,8 @@ from ocp.scenario import scenario, scenario_problem  # noqa: F401 (the entry poi
 from ocp.transcription import Transcription, transcribe
 from planner.road.footprint import corner_offsets
 
+__all__ = ["MeshStudy", "check_problem", "mesh_study", "scenario", "scenario_problem", "set_blas_threads", "solve"]
+
 log = logging.getLogger(__name__)
 
 #: Fewest mesh intervals accepted.

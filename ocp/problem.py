@@ -10,19 +10,22 @@ is the resolved problem saved as JSON beside every result.
 
 Weights and options can come from a strict YAML settings file
 (:func:`load_settings`), with the same loader as the vehicle and surface.
+:class:`RoadOnMesh` is the problem's road as the solve evaluates it (closed
+roads wrapped, exact or interpolated per ``options.road_eval``).
+
+This module imports no other module of the OCP but its errors: the chain is
+problem -> guess -> mesh -> transcription -> scenario -> optimize.
 """
 from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from pathlib import Path
 from typing import Any
 
 from esm.common.strict_yaml import check_mapping, field, read_yaml_mapping, schema_of
 from esm.common.errors import ConfigError
-from esm.params import Surface, Vehicle, load_surface, load_vehicle
-from ocp.errors import OcpError
+from esm.params import Surface, Vehicle
 import casadi as ca
 import numpy as np
 
@@ -137,7 +140,8 @@ class OcpOptions:
 
     Attributes (see each field's doc): collocation scheme and degree, the
     road evaluation, curvature-break snapping, the bound on the course angle
-    ``xi + beta``, and the parameters of the simple initial guess.
+    ``xi + beta``, the mesh rule, the mesh continuation, the first guess
+    and its parameters, the BLAS threads and the progress log.
     """
 
     scheme: str = field(str, required=False, default="radau", choices=("radau", "legendre"),
