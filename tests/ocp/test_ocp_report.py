@@ -231,3 +231,22 @@ def test_report_cli_bad_refine_config_exits_2_and_writes_nothing(tmp_path, capsy
     assert "refine" in err and "enabled" in err and "Traceback" not in err
     assert not out.exists()
 
+
+
+def test_report_planner_guess_starts_the_ocp_from_the_drive(tmp_path):
+    """guess='planner' warm-starts the OCP from the first drive's lap (here
+    the optimum itself, slowed to 90 %), and reaches the same optimum; a
+    drive that does not finish falls back to the settings' guess."""
+    opt = solve(scenario("uturn", n_intervals=40))
+    traj = dataclasses.replace(opt.trajectory, t_s=opt.trajectory.t_s / 0.9, v_mps=opt.trajectory.v_mps * 0.9)
+
+    def drive_fn(track, v0_mps, laps=1, config_path=None, s0_m=0.0, status="finished"):
+        return FakeDrive(status, status == "finished", True, float(traj.t_s[-1]), traj, np.array([10.0]), 14,
+                         traj.max_abs_beta_rad(), traj.drift_time_share())
+
+    comp = run_comparison("uturn", n_intervals=40, drive_fn=drive_fn, guess="planner", study_factors=(1,))
+    assert comp.ocp.success and comp.ocp.guess == "trajectory"
+    assert comp.ocp.min_time_s == pytest.approx(opt.min_time_s, rel=1e-6)
+    failed = run_comparison("uturn", n_intervals=40, guess="planner", study_factors=(1,),
+                            drive_fn=lambda *a, **k: drive_fn(*a, **k, status="no_plan"))
+    assert failed.ocp.success and failed.ocp.guess == "profile"
