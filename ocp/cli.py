@@ -35,8 +35,9 @@ def scenario_parser(prog: str, description: str, out_default: str) -> argparse.A
 
 #: Values of ``--guess``: the kinds of :mod:`ocp.guess` and the planner's lap.
 GUESS_CHOICES = ("centreline", "profile", "planner")
-#: Default of ``--max-wall-time``, s: 5 x the slowest solve of the README's TUM table.
-DEFAULT_MAX_WALL_TIME_S = 900.0
+#: Default of ``--max-wall-time``, s: about 4 x the slowest converged solve of the
+#: README's TUM table (Spa from the profile guess, 830 s on a loaded 2-core machine).
+DEFAULT_MAX_WALL_TIME_S = 3600.0
 
 
 def _positive_seconds(text: str) -> float:
