@@ -338,7 +338,8 @@ def trajectory_guess(problem: OcpProblem, trajectory) -> Guess:
     u = np.zeros((len(s), NU))
     u[:, U.DELTA] = np.asarray(trajectory.delta_rad, dtype=float)[keep]
     u[:, U.LAM] = np.asarray(trajectory.lam, dtype=float)[keep]
-    return Guess("trajectory", s, x, u)
+    t_s = np.asarray(getattr(trajectory, "t_s", np.full(len(keep), np.nan)), dtype=float)[keep]
+    return Guess("trajectory", s, x, u, float(t_s[-1] - t_s[0]))
 
 
 def make_guess(problem: OcpProblem, warm_start=None, manifold=None) -> Guess:

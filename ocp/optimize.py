@@ -287,9 +287,10 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = 
     guess = make_guess(problem, warm_start, manifold=manifold)
     w0 = tr.initial_point(guess)
     build_time = time.perf_counter() - t0
-    log.info("OCP '%s': %d intervals, %d variables, %d constraints; %s guess (%.2f s); built in %.2f s; "
-             "Ipopt running", problem.road.name, tr.N, tr.n_variables, tr.n_constraints, guess.kind,
-             guess.time_s, build_time)
+    own = f" (its own time {guess.time_s:.2f} s)" if math.isfinite(guess.time_s) else ""
+    log.info("OCP '%s': %d intervals, %d variables, %d constraints; %s guess%s; built in %.2f s; "
+             "Ipopt running", problem.road.name, tr.N, tr.n_variables, tr.n_constraints, guess.kind, own,
+             build_time)
     set_blas_threads(problem.options.blas_threads)
     t1 = time.perf_counter()
     args = {"x0": w0, "lbx": tr.lbx, "ubx": tr.ubx, "lbg": tr.lbg, "ubg": tr.ubg}
