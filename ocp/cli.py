@@ -50,16 +50,18 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
-def with_solve_flags(problem, args: argparse.Namespace):
-    """``problem`` with ``--guess`` (unless 'planner', which the command
-    handles) and ``--max-wall-time`` applied to its options."""
+def with_solve_flags(problem, guess: str | None, max_wall_time_s: float | None):
+    """``problem`` with a first guess (``--guess``; ``None`` or 'planner',
+    which the command handles, keep the settings' guess) and a wall-clock
+    limit per Ipopt run (``--max-wall-time``, s; ``None`` keeps the settings')."""
     import dataclasses
 
-    options = problem.options
-    if args.guess not in (None, "planner"):
-        options = dataclasses.replace(options, guess=args.guess)
-    ipopt = dataclasses.replace(problem.ipopt, max_wall_time=float(args.max_wall_time))
-    return dataclasses.replace(problem, options=options, ipopt=ipopt)
+    if guess not in (None, "planner"):
+        problem = dataclasses.replace(problem, options=dataclasses.replace(problem.options, guess=guess))
+    if max_wall_time_s is not None:
+        problem = dataclasses.replace(problem, ipopt=dataclasses.replace(problem.ipopt,
+                                                                         max_wall_time=float(max_wall_time_s)))
+    return problem
 
 
 def planner_warm_start(problem, track: str, vehicle: str, surface: str):

@@ -199,7 +199,7 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
     """
-    from ocp.cli import with_car_and_surface
+    from ocp.cli import with_car_and_surface, with_solve_flags
 
     problem = with_car_and_surface(scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
                                             s0_m=s0_m), vehicle, surface)
@@ -218,11 +218,7 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     if refine_config is not None:
         log.info("driving again with the refinement (%s)", refine_config)
         refined = drive_fn(track, v0, laps=1, config_path=refine_config, s0_m=s0_m, **car)
-    if guess not in (None, "planner"):
-        problem = dataclasses.replace(problem, options=dataclasses.replace(problem.options, guess=guess))
-    if max_wall_time_s is not None:
-        problem = dataclasses.replace(problem, ipopt=dataclasses.replace(problem.ipopt,
-                                                                         max_wall_time=float(max_wall_time_s)))
+    problem = with_solve_flags(problem, guess, max_wall_time_s)
     warm = drive.trajectory if guess == "planner" and drive.status == "finished" else None
     if guess == "planner" and warm is None:
         log.warning("guess 'planner': the planner ended '%s'; the OCP starts from the %s guess",

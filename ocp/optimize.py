@@ -20,10 +20,10 @@ import numpy as np
 
 from ocp.errors import OcpError
 from ocp.guess import make_guess
-from ocp.problem import NU, NX, NZ, LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
+from ocp.problem import LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from ocp.result import MeshSolution, OcpResult
 from ocp.scenario import scenario, scenario_problem  # noqa: F401 (the entry points users call with solve)
-from ocp.transcription import Transcription, transcribe
+from ocp.transcription import Transcription, split_blocks, transcribe
 from planner.road.footprint import corner_offsets
 
 __all__ = ["MeshStudy", "check_problem", "mesh_study", "scenario", "scenario_problem", "set_blas_threads", "solve"]
@@ -247,20 +247,16 @@ def _dual_start(tr: Transcription, coarse: OcpResult) -> tuple[np.ndarray, np.nd
     k = np.clip(np.searchsorted(s_c, mid, side="right") - 1, 0, Nc - 1)
     ratio = (np.diff(tr.s_nodes) / np.diff(s_c)[k])[:, None]
     lam_g = (coarse.lam_g.reshape(Nc, ng)[k] * ratio).ravel()
-    # bound multipliers, block by block (x nodes, xc, u[, z]) as laid out by Transcription.pack
+    # bound multipliers, block by block as laid out by the decision vector
+    try:
+        c = split_blocks(coarse.lam_x, Nc, d, tr.algebraic_loads)
+    except ValueError:
+        return None
     nodes_c = np.clip(np.searchsorted(s_c, tr.s_nodes), 0, Nc)
-    lx = np.asarray(coarse.lam_x, dtype=float)
-    off_c = {"x": 0, "xc": NX * (Nc + 1)}
-    off_c["u"] = off_c["xc"] + NX * Nc * d
-    off_c["z"] = off_c["u"] + NU * Nc
-    x_blk = lx[:off_c["xc"]].reshape(Nc + 1, NX)[nodes_c]
-    xc_blk = lx[off_c["xc"]:off_c["u"]].reshape(Nc, d, NX)[k] * ratio[:, :, None]
-    u_blk = lx[off_c["u"]:off_c["z"]].reshape(Nc, NU)[k] * ratio
-    parts = [x_blk.ravel(), xc_blk.ravel(), u_blk.ravel()]
-    if tr.algebraic_loads:
-        z_blk = lx[off_c["z"]:off_c["z"] + NZ * Nc * d].reshape(Nc, d, NZ)[k] * ratio[:, :, None]
-        parts.append(z_blk.ravel())
-    lam_x = np.concatenate(parts)
+    fine = {"x": c["x"][nodes_c], "xc": c["xc"][k] * ratio[:, :, None], "u": c["u"][k] * ratio}
+    if "z" in c:
+        fine["z"] = c["z"][k] * ratio[:, :, None]
+    lam_x = np.concatenate([b.ravel() for b in fine.values()])
     if lam_x.size != tr.n_variables:
         return None
     return lam_x, lam_g

@@ -161,6 +161,26 @@ def point_function(problem: OcpProblem) -> ca.Function:
                        ["x", "u", "z", "kappa"], ["dx_ds", "dt_ds", "load_res", "corners", "course"])
 
 
+def split_blocks(v: np.ndarray, n_intervals: int, degree: int, algebraic: bool) -> dict[str, np.ndarray]:
+    """The blocks of a vector laid out as the decision vector of a mesh of
+    ``n_intervals`` intervals and collocation ``degree`` (values as stored,
+    not unscaled): ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)`` and,
+    with algebraic loads, ``z (N, d, NZ)``. Also splits the bound
+    multipliers of such a vector.
+
+    Raises:
+        ValueError: ``v`` is not of that layout's size.
+    """
+    v = np.asarray(v, dtype=float).ravel()
+    N, d = int(n_intervals), int(degree)
+    shapes = [("x", (N + 1, NX)), ("xc", (N, d, NX)), ("u", (N, NU))] + ([("z", (N, d, NZ))] if algebraic else [])
+    sizes = [int(np.prod(shape)) for _, shape in shapes]
+    if v.size != sum(sizes):
+        raise ValueError(f"a vector of {v.size} entries is not the layout of N = {N}, d = {d} ({sum(sizes)})")
+    ends = np.cumsum(sizes)
+    return {name: v[end - size:end].reshape(shape) for (name, shape), size, end in zip(shapes, sizes, ends)}
+
+
 @dataclasses.dataclass
 class Transcription:
     """The NLP of one problem: CasADi solver inputs and the variable layout.
@@ -208,13 +228,6 @@ class Transcription:
     def n_constraints(self) -> int:
         return int(self.lbg.size)
 
-    def _sizes(self) -> list[tuple[str, int, int]]:
-        N, d = self.N, self.d
-        sizes = [("x", NX, N + 1), ("xc", NX, N * d), ("u", NU, N)]
-        if self.algebraic_loads:
-            sizes.append(("z", NZ, N * d))
-        return sizes
-
     def pack(self, x: np.ndarray, xc: np.ndarray, u: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """Scaled decision vector from physical blocks
         ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``, ``z (N, d, NZ)``
@@ -230,16 +243,9 @@ class Transcription:
     def unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
         """Physical blocks ``x (N+1, NX)``, ``xc (N, d, NX)``, ``u (N, NU)``
         and, with algebraic loads, ``z (N, d, NZ)``."""
-        w = np.asarray(w, dtype=float).ravel()
-        out, i = {}, 0
         scales = {"x": self.x_scale, "xc": self.x_scale, "u": self.u_scale, "z": self.z_scale}
-        for name, rows, cols in self._sizes():
-            out[name] = w[i:i + rows * cols].reshape(cols, rows) * scales[name]
-            i += rows * cols
-        out["xc"] = out["xc"].reshape(self.N, self.d, NX)
-        if "z" in out:
-            out["z"] = out["z"].reshape(self.N, self.d, NZ)
-        return out
+        return {name: block * scales[name]
+                for name, block in split_blocks(w, self.N, self.d, self.algebraic_loads).items()}
 
     def initial_point(self, guess: Guess) -> np.ndarray:
         """Scaled decision vector of ``guess``: its states at the nodes and

@@ -42,7 +42,8 @@ def _body(argv: Sequence[str] | None) -> int:
     settings = load_settings(args.config) if args.config is not None else None
     problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings,
                        s0_m=args.s0)
-    problem = with_solve_flags(with_car_and_surface(problem, args.vehicle, args.surface), args)
+    problem = with_solve_flags(with_car_and_surface(problem, args.vehicle, args.surface), args.guess,
+                               args.max_wall_time)
     warm = planner_warm_start(problem, args.track, args.vehicle, args.surface) if args.guess == "planner" else None
     result = solve(problem, warm_start=warm)
     out = args.out if args.out is not None else Path("out") / "ocp" / str(problem.road.name)
