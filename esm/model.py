@@ -299,3 +299,25 @@ def casadi_dynamics_function(vehicle: Vehicle, surface: Surface) -> ca.Function:
     return ca.Function("single_track", [v, beta, r, delta, lam],
                        [d.v_dot, d.beta_dot, d.r_dot, d.Fzf, d.Fzr],
                        ["v", "beta", "r", "delta", "lam"], ["v_dot", "beta_dot", "r_dot", "Fzf", "Fzr"])
+
+
+def casadi_state_derivative(vehicle: Vehicle, surface: Surface, state: Any, inputs: Any) -> Any:
+    """Time derivative of one full state as a CasADi column (6 x 1), ordered
+    as :class:`StateIndex`: the symbolic face of :func:`state_derivative`.
+
+    Args:
+        state: CasADi column (6 x 1) ordered as :class:`StateIndex`.
+        inputs: CasADi column (2 x 1) ordered as :class:`InputIndex`
+            (steering rad, rear slip -).
+
+    The same :func:`dynamics` and :func:`kinematics` as the numpy face, so
+    the two agree to rounding (for Jacobians, shooting and compiled steps).
+    """
+    S, U = StateIndex, InputIndex
+    v, beta, psi, r = state[S.V], state[S.BETA], state[S.PSI], state[S.R]
+    dyn = dynamics(vehicle, surface, v, beta, r, inputs[U.DELTA], inputs[U.LAM])
+    x_dot, y_dot = kinematics(v, beta, psi)
+    out: list[Any] = [None] * len(S)
+    out[S.X], out[S.Y], out[S.PSI] = x_dot, y_dot, r
+    out[S.V], out[S.BETA], out[S.R] = dyn.v_dot, dyn.beta_dot, dyn.r_dot
+    return ca.vertcat(*out)

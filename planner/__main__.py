@@ -82,12 +82,14 @@ def _run_drive(args: argparse.Namespace) -> int:
     from planner.config import load_planner_config
     from planner.drive import drive_scenario
     from planner.errors import PlannerError
+    from planner.plant import load_plant
     from planner.road import load_road
 
     # Validate everything before any file is written.
     road = load_road(args.track)
     config = load_planner_config(args.config)
     vehicle, surface = _car_and_surface(args)
+    plant = load_plant(args.plant)
     if args.laps < 1:
         raise PlannerError(f"--laps must be >= 1, got {args.laps}")
     v0 = args.v0 if args.v0 is not None else (13.0 if road.closed else 12.0)
@@ -99,13 +101,13 @@ def _run_drive(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.s0) and 0.0 <= args.s0 < s_last):
         raise PlannerError(f"--s0 must be an arc length on the road, in [0, {s_last:.3f}) m, got {args.s0}")
     result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True, s0_m=args.s0,
-                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface)
+                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface, plant=plant)
     pt = result.plan_time_ms
     summary = {
         "track": road.name, "vehicle": vehicle.name, "surface": surface.name,
         "vehicle_file": args.vehicle, "surface_file": args.surface,
         "closed": road.closed, "laps": args.laps, "v0_mps": v0,
-        "status": result.status, "completed": result.completed, "on_road": result.on_road,
+        "status": result.status, "reason": result.reason, "completed": result.completed, "on_road": result.on_road,
         "finish_time_s": result.finish_time_s, "lap_times_s": list(result.lap_times_s),
         "max_abs_beta_rad": result.max_abs_beta_rad, "drift_time_share": result.drift_time_share,
         "plan_time_ms": {"median": float(np.median(pt)) if len(pt) else None,
@@ -115,6 +117,9 @@ def _run_drive(args: argparse.Namespace) -> int:
         "unsafe_plans": result.unsafe_plans, "family_share": result.family_share,
         "refined_plans": result.refined_plans, "refine_fallbacks": result.refine_fallbacks,
         "config": config.to_dict(), "config_file": str(args.config) if args.config else "planner/configs/default.yaml",
+        "plant": plant.to_dict(),
+        "tracking": (result.tracking.summary() | {"reference_roots": result.reference_roots}
+                     if result.tracking is not None else None),
     }
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -123,15 +128,24 @@ def _run_drive(args: argparse.Namespace) -> int:
         from planner.plots import save_all
 
         save_all(result, road, out, car=(vehicle.length_m, vehicle.width_m))
+        if result.tracking is not None:
+            from planner.plots_tracking import plot_tracking
+
+            plot_tracking(result, road, out / "tracking.png")
     except OSError as exc:
         raise EsmError(f"{out}: cannot write results ({exc.strerror or exc})") from None
     if not result.completed:
         print(f"{PROG}: {road.name} not driven to the end ({vehicle.name} on {surface.name}, v0 {v0:g} m/s): "
               f"status {result.status}: {_WHY_NOT_FINISHED.get(result.status, result.status)}", file=sys.stderr)
     t = f"{result.finish_time_s:.2f} s" if result.finish_time_s is not None else "not finished"
+    tracked = ""
+    if result.tracking is not None:
+        tk = result.tracking
+        tracked = (f", plant {plant.name}: lateral error rms {tk.lateral_error_rms_m:.3f} m, max "
+                   f"{tk.lateral_error_max_m:.3f} m, beta error rms {tk.beta_error_rms_rad:.3f} rad")
     print(f"{road.name} ({vehicle.name} on {surface.name}): {result.status}, {t}, on road {result.on_road}, max |beta| "
           f"{result.max_abs_beta_rad:.2f} rad, drift share {100 * result.drift_time_share:.0f} %, "
-          f"plan time median {summary['plan_time_ms']['median']:.0f} ms; results in {out}")
+          f"plan time median {summary['plan_time_ms']['median']:.0f} ms{tracked}; results in {out}")
     return 0 if result.completed else 1
 
 
@@ -158,6 +172,9 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml); a file may "
                         "start with 'base: default' and give only the keys it changes")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")
+    p.add_argument("--plant", default="ideal", metavar="NAME|FILE",
+                   help="the true car: shipped plant name (ideal, lagged) or YAML file (default ideal: perfect "
+                        "actuation); any other plant is tracked in closed loop by an LQR")
     _add_car_and_surface(p)
     p.set_defaults(func=_run_drive)
 

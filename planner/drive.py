@@ -5,7 +5,23 @@ planner plans from the state predicted ``T_plan`` ahead on that plan (the
 paper's planning-time compensation), and the new plan takes over at
 ``t_k + T_plan``. Actuation is perfect by default (the car follows the plan
 exactly, as in the paper); a tracking controller can be plugged in through
-the :class:`Executor` interface. A cycle that finds no feasible plan keeps the
+the :class:`Executor` interface.
+
+*Closed loop.* An executor that also has the methods of
+:class:`ClosedLoopExecutor` (:class:`planner.tracking.TrackingExecutor`)
+drives a true plant, which no longer follows the plan exactly. The drive
+then tells it every committed reference, takes the progress ``s`` (laps,
+finish, the footprint check's hint) from the driven states instead of the
+reference's, and plans from the *measured* state predicted ``T_plan``
+ahead (:meth:`ClosedLoopExecutor.predict`): the state the controller sees at
+``t_k`` (the measurement, filtered when noisy), propagated with the nominal
+model up to ``t_k + T_plan`` along the committed reference (by default with
+the controller in the loop; open loop under the reference's inputs on
+request, see :mod:`planner.tracking`), with the reference's inputs there as
+the root's inputs. The search takes such an off-lattice root as it is. With
+perfect actuation nothing of this runs (the drive is the paper's, bit for bit).
+
+A cycle that finds no feasible plan keeps the
 rest of the previous one; when nothing is left the drive stops with status
 ``no_plan`` (or ``off_road`` if the car left the road).
 """
@@ -27,7 +43,9 @@ from planner.road import Road
 from planner.primitives import Family
 from planner.search import Plan
 from planner.state import State
+from planner.plant import Plant
 from planner.trajectory import Trajectory
+from planner.tracking import TrackingReport, tracking_report
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +71,35 @@ class Executor(Protocol):
     def execute(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Given planned samples (times (n,), states (n, 6), inputs (n, 2)),
         return the driven states and inputs at the same times."""
+
+
+class ClosedLoopExecutor(Executor, Protocol):
+    """An executor that drives a plant of its own, in closed loop
+    (:class:`planner.tracking.TrackingExecutor`). Besides :meth:`execute`:"""
+
+    commands: np.ndarray
+    """(n, 2) the commands issued at the samples of the last :meth:`execute`."""
+
+    def commit(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> None:
+        """The committed reference from the current sample on (called at the
+        start and whenever the drive commits a new plan)."""
+
+    def measured_state(self) -> np.ndarray:
+        """(6,) the state measured at the last sample driven."""
+
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """(6,) the measured state propagated ``len(inputs)`` steps ahead with
+        the nominal model along the committed reference, whose inputs
+        ``inputs`` (n, 2) are over those steps."""
+
+    def stats(self) -> dict[str, float]:
+        """``saturation_share``, ``control_step_ms_p50``, ``control_step_ms_p99``,
+        ``riccati_ms_median``, ``riccati_ms_max``."""
+
+
+def is_closed_loop(executor: Executor) -> bool:
+    """True if ``executor`` drives its own plant (:class:`ClosedLoopExecutor`)."""
+    return all(callable(getattr(executor, name, None)) for name in ("commit", "measured_state", "predict", "stats"))
 
 
 class PerfectActuation:
@@ -88,6 +135,14 @@ class DriveResult:
         drift_time_share: share of time with |beta| > 0.4 rad.
         plans: per-cycle plans (only if asked for), each with the time it took over.
         lap_times_s: time of each completed lap [s] (closed roads).
+        tracking: how the closed loop tracked its references
+            (:class:`planner.tracking.TrackingReport`); None with perfect actuation.
+        reference_roots: closed loop: cycles that found no plan from the
+            predicted (measured) state and planned from the committed
+            reference's state instead (0 with perfect actuation).
+        reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
+            start"``, or ``"blocked at s = 25.0 m"`` with the station of the
+            last committed state); None for the other statuses.
     """
 
     status: str
@@ -107,6 +162,9 @@ class DriveResult:
     family_share: dict = dataclasses.field(default_factory=dict)
     refined_plans: int = 0
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
+    tracking: TrackingReport | None = None
+    reason: str | None = None
+    reference_roots: int = 0
 
 
 @dataclasses.dataclass
@@ -118,12 +176,17 @@ class DrivenSamples:
         states: chunks of states, (n, 6) each (:class:`esm.model.StateIndex`).
         inputs: chunks of inputs, (n, 2) each (:class:`esm.model.InputIndex`).
         s_m: chunks of unwrapped progress [m], (n,) each.
+        ref_states: closed loop only: chunks of the reference states at the
+            driven samples, (n, 6) each.
+        commands: closed loop only: chunks of the commands issued at those samples, (n, 2) each.
     """
 
     t_s: list[np.ndarray]
     states: list[np.ndarray]
     inputs: list[np.ndarray]
     s_m: list[np.ndarray]
+    ref_states: list[np.ndarray] = dataclasses.field(default_factory=list)
+    commands: list[np.ndarray] = dataclasses.field(default_factory=list)
 
     @classmethod
     def at_start(cls, start: State, s_m: float) -> "DrivenSamples":
@@ -159,6 +222,8 @@ class DriveCounters:
         lap_end_times_s: time of each crossing of the start line [s].
         refined: cycles whose plan was refined.
         refine_fallbacks: refinements not committed, by reason.
+        reference_roots: closed loop: cycles that found no plan from the
+            predicted state and planned from the reference's state instead.
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -171,6 +236,7 @@ class DriveCounters:
     lap_end_times_s: list[float] = dataclasses.field(default_factory=list)
     refined: int = 0
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
+    reference_roots: int = 0
 
 
 @dataclasses.dataclass
@@ -261,7 +327,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         max_time_s: stop with ``time_limit`` after this driving time [s]
             (default: generous, from the distance at 3 m/s plus 30 s).
         keep_plans: keep every cycle's plan in the result (for animations).
-        executor: tracking of the plan (default: :class:`PerfectActuation`).
+        executor: tracking of the plan (default: :class:`PerfectActuation`);
+            a :class:`ClosedLoopExecutor` closes the loop (module docstring).
         tree_cycles: cycles whose explored tree is kept (with ``keep_plans``; None = all).
 
     Raises:
@@ -274,6 +341,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     if not bool(_footprint_on_road(road, vehicle, start.to_array()[None, :], np.atleast_1d(s0h))[0]):
         raise PlannerError("the start state's footprint is not on the road")
     executor = executor or PerfectActuation()
+    closed = is_closed_loop(executor)
     dt = timing.integration_step_s
     n_rep = int(round(timing.replan_period_s / dt))
     n_plan = int(round(timing.planning_time_s / dt))
@@ -291,13 +359,18 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
         return _result(status="no_plan", finish_t=None, driven=driven, counters=counters, road=road,
-                       vehicle=vehicle)
+                       vehicle=vehicle, executor=executor if closed else None,
+                       reason=f"no feasible plan from the start (s = {float(road.wrap_s(s_start)):.1f} m)")
     ref = _Reference.of(p0)
+    if closed:
+        executor.commit(ref.t_s, ref.states, ref.inputs)
+        driven.ref_states.append(ref.states[:1])            # the start: its reference and first command
+        driven.commands.append(np.asarray(executor.commands)[-1:])
     next_lap_s = s_start + road.length_m if road.closed else math.inf
     cycle = 0
     while True:
         i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, vehicle,
-                                                       next_lap_s, goal_s)
+                                                       next_lap_s, goal_s, closed)
         if status is not None:
             break
         t_now = float(ref.t_s[i_end])
@@ -309,8 +382,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             status = "time_limit"
             break
         cycle += 1
-        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan)
-    return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=vehicle)
+        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None)
+    reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
+    return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=vehicle,
+                   executor=executor if closed else None, reason=reason)
 
 
 def _start_progress(road: Road, start: State) -> float:
@@ -343,15 +418,29 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
     return p
 
 
-def _execute_segment(executor: Executor, ref: _Reference, n_rep: int):
+def _execute_segment(executor: Executor, ref: _Reference, n_rep: int, road: Road, closed: bool):
     """Execute the committed reference from now up to ``n_rep`` samples
     ahead (or its end): the index reached and the driven times, states,
-    inputs and progress of the samples after now."""
+    inputs and progress of the samples after now, their families, and in
+    closed loop (else None) the reference states and the commands there.
+    In closed loop the progress is the driven states' own (projected on the
+    road near the reference's)."""
     i_end = min(ref.i_now + n_rep, ref.last)
     seg = slice(ref.i_now + 1, i_end + 1)
     t = ref.t_s[seg]
     x, u = executor.execute(t, ref.states[seg], ref.inputs[seg])
-    return i_end, t, x, u, ref.s_m[seg], ref.family[seg]
+    if not closed:
+        return i_end, t, x, u, ref.s_m[seg], ref.family[seg], None, None
+    s = _driven_progress(road, x, ref.s_m[seg])
+    return i_end, t, x, u, s, ref.family[seg], ref.states[seg], np.asarray(executor.commands)
+
+
+def _driven_progress(road: Road, states: np.ndarray, s_ref_m: np.ndarray) -> np.ndarray:
+    """(n,) unwrapped progress [m] of driven ``states`` (n, 6): their
+    stations, taken near the reference's progress ``s_ref_m`` (n,)."""
+    S = StateIndex
+    s, _ = road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=road.wrap_s(s_ref_m))
+    return np.asarray(road.unwrap_progress(s, s_ref_m), dtype=float)
 
 
 def _count_laps(road: Road, counters: DriveCounters, t: np.ndarray, s: np.ndarray, next_lap_s: float,
@@ -375,11 +464,11 @@ def _footprint_on_road(road: Road, vehicle: Vehicle, states: np.ndarray, s_m: np
 
 
 def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamples, counters: DriveCounters,
-             road: Road, vehicle: Vehicle, next_lap_s: float, goal_s: float):
+             road: Road, vehicle: Vehicle, next_lap_s: float, goal_s: float, closed: bool = False):
     """Drive one replanning period: execute the segment, count the laps, cut
     at the finish line, check the footprint. Returns the index reached, the
     next lap line, the status (None to go on) and the finish time."""
-    i_end, t, x, u, s, fam = _execute_segment(executor, ref, n_rep)
+    i_end, t, x, u, s, fam, x_ref, cmd = _execute_segment(executor, ref, n_rep, road, closed)
     if not len(t):
         return i_end, next_lap_s, None, None
     all_t = np.concatenate([[driven.t_s[-1][-1]], t])
@@ -390,8 +479,13 @@ def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamp
         finish_t = _crossing_time(all_t, all_s, goal_s)
         k = int(np.searchsorted(t, finish_t - 1e-12)) + 1
         t, x, u, s, fam = t[:k], x[:k], u[:k], s[:k], fam[:k]
+        if closed:
+            x_ref, cmd = x_ref[:k], cmd[:k]
         status = "finished"
     driven.append(t, x, u, s)
+    if closed:
+        driven.ref_states.append(x_ref)
+        driven.commands.append(cmd)
     for f, n in zip(*np.unique(fam, return_counts=True)):
         if f >= 0:
             name = Family(int(f)).name.lower()
@@ -402,17 +496,36 @@ def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamp
 
 
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
-            n_rep_next: int) -> None:
+            n_rep_next: int, closed_loop: ClosedLoopExecutor | None = None) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
     one still lasts more than ``n_rep_next`` samples (past the next cycle's
-    switch)."""
+    switch).
+
+    In closed loop (``closed_loop`` given) the state ahead is the measured
+    state propagated along the committed reference by the executor's
+    :meth:`ClosedLoopExecutor.predict`, with the reference's inputs at the
+    switch, and the executor is told the new committed reference. If no
+    plan starts there (a root a few centimetres nearer the edge than the
+    reference, whose plans keep only the search margin, may have no child
+    on the road), the cycle plans once more from the committed reference's
+    own state there, as with perfect actuation (counted in
+    ``counters.reference_roots``)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
-    pred = ref.start_at(i_pred)
-    p = make_plan(pred, float(ref.t_s[i_pred]), float(ref.s_m[i_pred]), cycle)
+    t_pred, s_pred = float(ref.t_s[i_pred]), float(ref.s_m[i_pred])
+    if closed_loop is None:
+        p = make_plan(ref.start_at(i_pred), t_pred, s_pred, cycle)
+    else:
+        pred = State.from_arrays(closed_loop.predict(ref.inputs[ref.i_now:i_pred]), ref.inputs[i_pred])
+        p = make_plan(pred, t_pred, s_pred, cycle)
+        if not p.feasible:
+            counters.reference_roots += 1
+            log.info("cycle %d (t = %.2f s): no plan from the predicted state; planning from the reference's",
+                     cycle, t_pred)
+            p = make_plan(ref.start_at(i_pred), t_pred, s_pred, cycle)
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may
     # lead into a dead end sooner (the search can miss the old chain,
@@ -429,6 +542,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                  cycle, p.t_s[0])
     elif p.feasible:
         ref.commit(p, i_pred)
+        if closed_loop is not None:
+            closed_loop.commit(ref.t_s, ref.states, ref.inputs)
 
 
 def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
@@ -442,10 +557,12 @@ def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
 
 
 def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, counters: DriveCounters,
-            road: Road, vehicle: Vehicle) -> DriveResult:
+            road: Road, vehicle: Vehicle, executor: ClosedLoopExecutor | None = None,
+            reason: str | None = None) -> DriveResult:
     """The :class:`DriveResult` of the driven samples: exact Frenet
     coordinates, the footprint check of every sample (a finish off the road
-    becomes ``off_road``), lap times and the figures."""
+    becomes ``off_road``), lap times and the figures (and, in closed loop,
+    the tracking report of ``executor``'s drive)."""
     S, U = StateIndex, InputIndex
     t, x, u, s_un = driven.arrays()
     s_ex, d_ex = road.to_frenet(x[:, S.X], x[:, S.Y], s_hint=road.wrap_s(s_un))
@@ -456,6 +573,11 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
     if status == "finished" and not on_road:
         status = "off_road"
     laps = counters.lap_end_times_s
+    tracking = None
+    if executor is not None and driven.ref_states:
+        x_ref, cmd = np.concatenate(driven.ref_states), np.concatenate(driven.commands)
+        tracking = tracking_report(t, s_ex, x, x_ref, cmd, executor.stats())
+        traj = dataclasses.replace(traj, delta_cmd_rad=cmd[:, U.DELTA], lam_cmd=cmd[:, U.LAM])
     return DriveResult(status=status, completed=status == "finished", on_road=on_road,
                        finish_time_s=finish_t if status == "finished" else None, trajectory=traj,
                        plan_time_ms=np.asarray(counters.plan_time_ms, dtype=float), replans=counters.replans,
@@ -464,7 +586,9 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        lap_times_s=tuple(np.diff(np.concatenate([[0.0], laps])).tolist()) if laps else (),
                        kept_plans=counters.kept, unsafe_plans=counters.unsafe,
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
-                       refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())))
+                       refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
+                       reference_roots=counters.reference_roots,
+                       reason=reason if status == "no_plan" else None)
 
 
 def _shares(steps: dict) -> dict:
@@ -476,13 +600,19 @@ def _shares(steps: dict) -> dict:
 def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | Path | None = None,
                    *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
                    cache_dir: str | Path | None = None, s0_m: float = 0.0,
-                   vehicle: str | Path = "reference_car", surface: str | Path = "gravel") -> DriveResult:
+                   vehicle: str | Path = "reference_car", surface: str | Path = "gravel",
+                   plant: str | Path | Plant = "ideal") -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
     shipped one); start at s = ``s0_m`` (default 0), d = 0, heading along the
     road, speed ``v0_mps``, beta = r = 0; a closed lap ends back at ``s0_m``. ``cache_dir``: folder of the ESM cache
     (default: :func:`esm.manifold.default_cache_dir`). ``vehicle``, ``surface``:
     shipped names or YAML files (default the reference car on gravel).
+    ``plant``: the true car (:mod:`planner.plant`: a shipped name, a file or
+    a :class:`planner.plant.Plant`; default ``ideal``). A plant that is
+    perfect for the planner's car (:meth:`planner.plant.Plant.is_perfect_for`)
+    is driven with :class:`PerfectActuation`, as without it; any other is
+    tracked in closed loop by a :class:`planner.tracking.TrackingExecutor`.
 
     Raises:
         esm.common.errors.EsmError: unknown track, bad config, bad arguments.
@@ -490,12 +620,15 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
     from esm.manifold import load_or_build
     from esm.params import load_surface, load_vehicle
     from planner.config import load_planner_config
+    from planner.plant import load_plant
     from planner.road import load_road
     from planner.search import Planner
+    from planner.tracking import TrackingExecutor
 
     if not (isinstance(v0_mps, (int, float)) and math.isfinite(v0_mps)):
         raise PlannerError(f"v0 must be a finite speed in m/s, got {v0_mps!r}")
     vehicle, surface = load_vehicle(vehicle), load_surface(surface)
+    plant = plant if isinstance(plant, Plant) else load_plant(plant)
     if not vehicle.v_min_mps <= v0_mps <= vehicle.v_max_mps:
         raise PlannerError(f"v0 = {v0_mps} m/s is outside the car's speed range "
                            f"[{vehicle.v_min_mps}, {vehicle.v_max_mps}] m/s")
@@ -506,4 +639,9 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
         raise PlannerError(f"s0 = {s0_m} m: the start must lie on the road, in [0, {s_last:.3f}) m")
     manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
     planner = Planner(manifold, road, vehicle, surface, config)
-    return drive(planner, start_state(road, v0_mps, s_m=float(s0_m)), laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles)
+    start = start_state(road, v0_mps, s_m=float(s0_m))
+    executor = None
+    if not plant.is_perfect_for(vehicle, surface):
+        executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
+                                    start.inputs_array())
+    return drive(planner, start, laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles, executor=executor)

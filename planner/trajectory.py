@@ -2,7 +2,9 @@
 planner (``python -m planner drive``) and the OCP (``python -m ocp.solve``).
 
 Columns (units in the names): ``t_s, x_m, y_m, psi_rad, v_mps, beta_rad,
-yaw_rate_radps, delta_rad, lambda, s_m, d_m``.
+yaw_rate_radps, delta_rad, lambda, s_m, d_m``. A closed-loop drive
+(:mod:`planner.tracking`) adds ``delta_cmd_rad, lambda_cmd``: the commands
+issued at each sample, beside the inputs the actuators applied there.
 """
 from __future__ import annotations
 
@@ -18,6 +20,9 @@ from esm.common.atomic_write import write_text
 
 TRAJECTORY_COLUMNS = ("t_s", "x_m", "y_m", "psi_rad", "v_mps", "beta_rad",
                       "yaw_rate_radps", "delta_rad", "lambda", "s_m", "d_m")
+COMMAND_COLUMNS = ("delta_cmd_rad", "lambda_cmd")
+"""Extra columns of a closed-loop drive (after :data:`TRAJECTORY_COLUMNS`)."""
+_ATTR = {"lambda": "lam", "lambda_cmd": "lam_cmd"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,6 +31,9 @@ class Trajectory:
 
     ``s_m`` is progress along the road (unwrapped: it keeps growing over
     several laps of a closed track); ``d_m`` the lateral offset, positive left.
+    ``delta_cmd_rad`` [rad] and ``lam_cmd`` [-]: in closed loop, the commands
+    issued at each sample (``delta_rad``, ``lam`` then hold what the
+    actuators applied); None otherwise.
     """
 
     t_s: np.ndarray
@@ -39,10 +47,16 @@ class Trajectory:
     lam: np.ndarray
     s_m: np.ndarray
     d_m: np.ndarray
+    delta_cmd_rad: np.ndarray | None = None
+    lam_cmd: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t_s)
+        if (self.delta_cmd_rad is None) != (self.lam_cmd is None):
+            raise ValueError("Trajectory: give both delta_cmd_rad and lam_cmd, or neither")
         for f in dataclasses.fields(self):
+            if getattr(self, f.name) is None:
+                continue
             a = np.asarray(getattr(self, f.name), dtype=float)
             if a.shape != (n,):
                 raise ValueError(f"Trajectory.{f.name} has shape {a.shape}, expected ({n},)")
@@ -51,9 +65,16 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t_s)
 
+    @property
+    def has_commands(self) -> bool:
+        """True if the commands of a closed-loop drive are held."""
+        return self.delta_cmd_rad is not None
+
     def columns(self) -> dict[str, np.ndarray]:
-        """Columns by CSV name (``lam`` is written as ``lambda``)."""
-        return {name: getattr(self, "lam" if name == "lambda" else name) for name in TRAJECTORY_COLUMNS}
+        """Columns by CSV name (``lam`` is written as ``lambda``, ``lam_cmd``
+        as ``lambda_cmd``); the command columns only when held."""
+        names = TRAJECTORY_COLUMNS + (COMMAND_COLUMNS if self.has_commands else ())
+        return {name: getattr(self, _ATTR.get(name, name)) for name in names}
 
     def max_abs_beta_rad(self) -> float:
         return float(np.max(np.abs(self.beta_rad))) if len(self) else 0.0
@@ -72,7 +93,7 @@ class Trajectory:
         cols = self.columns()
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(TRAJECTORY_COLUMNS)
+        w.writerow(cols)
         for row in zip(*cols.values()):
             w.writerow([f"{x:.9g}" for x in row])
         write_text(path, buf.getvalue())
@@ -86,11 +107,14 @@ class Trajectory:
                 rows = list(csv.reader(fh))
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read trajectory ({exc.strerror})") from None
-        if not rows or tuple(rows[0]) != TRAJECTORY_COLUMNS:
-            raise ConfigError(f"{path}: header must be {','.join(TRAJECTORY_COLUMNS)}")
+        headers = (TRAJECTORY_COLUMNS, TRAJECTORY_COLUMNS + COMMAND_COLUMNS)
+        if not rows or tuple(rows[0]) not in headers:
+            raise ConfigError(f"{path}: header must be {','.join(TRAJECTORY_COLUMNS)} "
+                              f"(optionally followed by {','.join(COMMAND_COLUMNS)})")
+        names = tuple(rows[0])
         try:
-            data = np.array([[float(x) for x in r] for r in rows[1:]], dtype=float).reshape(-1, len(TRAJECTORY_COLUMNS))
+            data = np.array([[float(x) for x in r] for r in rows[1:]], dtype=float).reshape(-1, len(names))
         except ValueError:
-            raise ConfigError(f"{path}: every row must hold {len(TRAJECTORY_COLUMNS)} numbers") from None
-        kw = {("lam" if n == "lambda" else n): data[:, i] for i, n in enumerate(TRAJECTORY_COLUMNS)}
+            raise ConfigError(f"{path}: every row must hold {len(names)} numbers") from None
+        kw = {_ATTR.get(n, n): data[:, i] for i, n in enumerate(names)}
         return cls(**kw)

@@ -60,6 +60,7 @@ def _expected_wheel_files() -> set[str]:
     names = {p.relative_to(ROOT).as_posix() for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")
              if "__pycache__" not in p.parts}
     names |= {p.relative_to(ROOT).as_posix() for p in (ROOT / "planner" / "configs").glob("*.yaml")}
+    names |= {p.relative_to(ROOT).as_posix() for p in (ROOT / "planner" / "plants").glob("*.yaml")}
     names |= {p.relative_to(ROOT).as_posix() for p in (ROOT / "esm" / "data").rglob("*.yaml")}
     names |= {f"planner/tracks/{p.name}" for pattern in ("*.yaml", "*.csv") for p in (ROOT / "tracks").glob(pattern)}
     return names

@@ -3,6 +3,8 @@
 One loader for vehicles, surfaces, tracks and planner/OCP settings: it reads a
 mapping, rejects unknown and missing keys, checks types and ranges, and names
 the file and the field in every error (:class:`esm.common.errors.ConfigError`).
+:func:`load_layered` reads a file that names a ``base:`` and gives only what
+differs from it (the plant files of :mod:`planner.plant`).
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import dataclasses
 import math
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import yaml
 
@@ -172,3 +174,86 @@ def resolve_named_file(name_or_path: str | Path, folder: Path, kind: str) -> Pat
     return path
 
 
+def resolve_base(path: Path, base: Any, shipped_dir: Path, kind: str, base_key: str = "base") -> Path:
+    """The file a ``base:`` entry of the file ``path`` names: a shipped name
+    (a ``.yaml`` file of ``shipped_dir``) or a path relative to ``path``'s folder.
+
+    Raises:
+        ConfigError: the entry is not a non-empty string, or names no file;
+            the message names ``path`` and lists the shipped names.
+    """
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(f"{path}: '{base_key}' must be a shipped {kind} name or a path to a .yaml file, "
+                          f"got {base!r}")
+    if Path(base).suffix in (".yaml", ".yml") or "/" in base or "\\" in base:
+        target = Path(base) if Path(base).is_absolute() else path.parent / base
+        if not target.is_file():
+            raise ConfigError(f"{path}: {base_key} '{base}' not found ({target} is not a file)")
+        return target
+    target = shipped_dir / f"{base}.yaml"
+    if not target.is_file():
+        shipped = ", ".join(sorted(p.stem for p in shipped_dir.glob("*.yaml")))
+        raise ConfigError(f"{path}: {base_key} '{base}' is not a shipped {kind} (shipped: {shipped}; "
+                          "or give a path to a .yaml file relative to this file)")
+    return target
+
+
+def merge_layers(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``, key by key; nested mappings are merged
+    the same way (a variant may change one entry of a nested mapping)."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_layers(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_layered(path: str | Path, *, shipped_dir: Path, kind: str,
+                 check: Callable[[Path, dict[str, Any], bool], dict[str, Any]],
+                 base_key: str = "base") -> dict[str, Any]:
+    """Checked values of a data file that may name a ``base:`` file and give
+    only what differs from it, over the values of its base chain.
+
+    Each file of the chain is checked on its own by ``check(path, data,
+    complete)`` (``data`` without the base key; ``complete`` is True for the
+    file at the root of the chain, which must give every required key), so
+    an error names the file that holds the bad key. The checked values are
+    then merged with :func:`merge_layers`, the variant's over its base's.
+
+    Raises:
+        ConfigError: what ``check`` raises, an unreadable file, a missing
+            base, or a base cycle (the message lists the chain).
+    """
+    return _load_layer(Path(path), shipped_dir, kind, check, base_key, ())
+
+
+def _load_layer(path: Path, shipped_dir: Path, kind: str, check, base_key: str,
+                chain: tuple[Path, ...]) -> dict[str, Any]:
+    here = path.resolve()
+    if here in chain:
+        loop = " -> ".join(str(p) for p in chain + (here,))
+        raise ConfigError(f"{path}: {base_key} cycle: {loop}")
+    data = dict(read_yaml_mapping(path))
+    has_base = base_key in data
+    base = data.pop(base_key, None)
+    own = check(path, data, not has_base)
+    if not has_base:
+        return own
+    below = _load_layer(resolve_base(path, base, shipped_dir, kind, base_key), shipped_dir, kind, check,
+                        base_key, chain + (here,))
+    return merge_layers(below, own)
+
+
+def check_partial(where: str, data: Any, schema: Mapping[str, Field]) -> dict[str, Any]:
+    """Like :func:`check_mapping` for a variant file's own keys: unknown keys
+    and bad values are errors, absent keys are left out (they come from the base)."""
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of key: value, got {data!r}")
+    unknown = sorted(map(str, set(data) - set(schema)))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; allowed fields: {', '.join(schema)}")
+    return {k: check_value(where, k, v, schema[k]) for k, v in data.items()}

@@ -1,0 +1,200 @@
+"""The closed loop (planner/tracking.py and its use in planner/drive.py):
+the LQR's model, convergence onto equilibria, the drive with a plant, and
+the ideal plant's drive equal to the open-loop one bit for bit."""
+import dataclasses
+import json
+import math
+
+import numpy as np
+from scipy.optimize import fsolve
+
+from esm.model import StateIndex as S, dynamics
+from esm.params import load_surface, load_vehicle
+from esm.simulate import simulate
+from planner.config import load_planner_config
+from planner.drive import start_state
+from planner.plant import NoiseSigma, load_plant
+from planner.road import load_road
+from planner.search import Planner
+from planner.state import State
+from planner.trajectory import COMMAND_COLUMNS, TRAJECTORY_COLUMNS, Trajectory
+from planner.tracking import TrackingController, TrackingExecutor, path_frame_errors
+
+DT = 0.02
+QUIET = NoiseSigma(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def _track(plant, states, inputs, x0, n_steps, segment=40):
+    """Track a reference from the true state ``x0`` for ``n_steps``; the
+    path-frame errors at every sample (the start included)."""
+    veh, sur = load_vehicle(), load_surface()
+    t = DT * np.arange(len(states))
+    ex = TrackingExecutor(plant, veh, sur, DT, x0, inputs[0])
+    ex.commit(t, states, inputs)
+    xs = [x0]
+    for k0 in range(1, n_steps + 1, segment):
+        seg = slice(k0, min(k0 + segment, n_steps + 1))
+        x, _ = ex.execute(t[seg], states[seg], inputs[seg])
+        xs.append(x)
+    xs = np.vstack([np.atleast_2d(a) for a in xs])
+    return t[:len(xs)], path_frame_errors(xs, states[:len(xs)]), ex
+
+
+def _offset(state, lateral_m, heading_rad):
+    """``state`` moved ``lateral_m`` to the left of its path and turned by ``heading_rad``."""
+    chi = state[S.PSI] + state[S.BETA]
+    out = state.copy()
+    out[S.X] -= lateral_m * math.sin(chi)
+    out[S.Y] += lateral_m * math.cos(chi)
+    out[S.PSI] += heading_rad
+    return out
+
+
+def _circle(v, beta, R, n):
+    """A steady circle: (n, 6) states, counter-clockwise for R > 0."""
+    r = v / R
+    chi = r * DT * np.arange(n)
+    states = np.zeros((n, 6))
+    states[:, S.X], states[:, S.Y] = R * np.sin(chi), R * (1.0 - np.cos(chi))
+    states[:, S.PSI], states[:, S.V], states[:, S.BETA], states[:, S.R] = chi - beta, v, beta, r
+    return states
+
+
+def _drift_equilibrium(R=15.0, beta=-0.4):
+    """(v, delta, lam) of the steady drift at radius R and side-slip beta
+    (MODEL.md's sanity point: about 7.182 m/s, 0.0422 rad, 0.4639)."""
+    veh, sur = load_vehicle(), load_surface()
+
+    def residual(p):
+        v, delta, lam = p
+        d = dynamics(veh, sur, v, beta, v / R, delta, lam)
+        return [d.v_dot, d.beta_dot, d.r_dot]
+
+    sol = fsolve(residual, [7.18, 0.042, 0.464], xtol=1e-13)
+    assert np.max(np.abs(residual(sol))) < 1e-9
+    return sol
+
+
+def test_jacobians_match_finite_differences():
+    """The LQR's A, B: the augmented one-step model's derivatives, checked
+    against central differences of the numpy model (no lag, no dead time:
+    the command is the input)."""
+    veh, sur = load_vehicle(), load_surface()
+    ctrl = TrackingController(veh, sur, load_plant("ideal"), DT)
+    z = np.array([3.0, -1.0, 0.4, 9.0, -0.3, 0.5, 0.05, 0.4])
+    c = np.array([0.05, 0.4])
+    A, B = (np.asarray(m) for m in ctrl._jacobians(z, c))
+
+    def step(x, u):
+        return simulate(veh, sur, x, np.array([0.0, DT]), np.vstack([u, u]), dt_max_s=DT / 2,
+                        interp="previous").states[-1]
+
+    h = 1e-6
+    for j in range(6):
+        dx = np.zeros(6); dx[j] = h
+        fd = (step(z[:6] + dx, c) - step(z[:6] - dx, c)) / (2 * h)
+        assert np.allclose(A[:6, j], fd, atol=1e-6)
+    for j in range(2):
+        du = np.zeros(2); du[j] = h
+        fd = (step(z[:6], c + du) - step(z[:6], c - du)) / (2 * h)
+        assert np.allclose(B[:6, j], fd, atol=1e-6)
+
+
+def test_straight_line_offset_converges():
+    """Straight at constant speed (delta = lam = 0 holds 12 m/s): from 0.3 m
+    left and 0.05 rad off (pointing away), the lagged plant (no noise) is
+    back within 5 cm and 0.02 rad after 3 s, and within 2 cm after 4.5 s."""
+    n = 400
+    states = np.zeros((n, 6))
+    states[:, S.X], states[:, S.V] = 12.0 * DT * np.arange(n), 12.0
+    inputs = np.zeros((n, 2))
+    plant = dataclasses.replace(load_plant("lagged"), noise_sigma=QUIET)
+    t, err, _ = _track(plant, states, inputs, _offset(states[0], 0.3, 0.05), 299)
+    assert abs(err["lateral_m"][0] - 0.3) < 1e-12
+    lat, hd = np.abs(err["lateral_m"]), np.abs(err["heading_rad"])
+    assert np.max(lat[t >= 3.0]) < 0.05 and np.max(hd[t >= 3.0]) < 0.02
+    assert np.max(lat[t >= 4.5]) < 0.02
+
+
+def test_steady_drift_offset_converges_with_noise():
+    """A steady drift of the ESM (R = 15 m, beta = -0.4 rad): from 0.3 m and 0.05 rad off, the lagged plant, noise
+    included, is within 6 cm, 0.02 rad of heading and 0.025 rad of
+    side-slip after 2.5 s, and within 3 cm after 4.5 s."""
+    v, delta, lam = _drift_equilibrium()
+    n = 400
+    states = _circle(v, -0.4, 15.0, n)
+    inputs = np.tile([delta, lam], (n, 1))
+    t, err, ex = _track(load_plant("lagged"), states, inputs, _offset(states[0], 0.3, 0.05), 299)
+    late = t >= 2.5
+    lat = np.abs(err["lateral_m"])
+    assert np.max(lat[late]) < 0.06 and np.max(lat[t >= 4.5]) < 0.03
+    assert np.max(np.abs(err["heading_rad"][late])) < 0.02
+    assert np.max(np.abs(err["beta_rad"][late])) < 0.025
+    # the feedforward alone never removes the offset
+    ol = simulate(load_vehicle(), load_surface(), _offset(states[0], 0.3, 0.05), t, inputs[:len(t)],
+                  interp="previous").states
+    assert np.max(np.abs(path_frame_errors(ol, states[:len(t)])["lateral_m"][late])) > 0.2
+
+
+def test_planner_plans_from_a_perturbed_off_lattice_state(manifold):
+    veh, sur = load_vehicle(), load_surface()
+    road = load_road("uturn")
+    planner = Planner(manifold, road, veh, sur, load_planner_config())
+    s = start_state(road, 12.0)
+    st = State(s.x_m + 0.0123, s.y_m + 0.3071, s.psi_rad + 0.0437, 12.377, beta_rad=0.0131, r_radps=0.0219,
+               delta_rad=0.0123, lam=0.0456)
+    p = planner.plan(st)
+    assert p.feasible and p.depth >= 2
+    assert np.array_equal(p.states[0], st.to_array())
+    assert tuple(p.inputs[0]) == (st.delta_rad, st.lam)
+
+
+def _cli_drive(tmp_path, monkeypatch, name, *extra):
+    """``python -m planner drive --track uturn`` in this process, without
+    the pictures of the open-loop drive (they do not change the results)."""
+    import planner.plots
+    from planner.__main__ import main
+
+    monkeypatch.setattr(planner.plots, "save_all", lambda *a, **k: [])
+    out = tmp_path / name
+    code = main(["drive", "--track", "uturn", "--out", str(out), *extra])
+    return code, out
+
+
+def test_ideal_plant_drive_equals_the_open_loop_drive_bit_for_bit(tmp_path, monkeypatch):
+    code0, out0 = _cli_drive(tmp_path, monkeypatch, "default")
+    code1, out1 = _cli_drive(tmp_path, monkeypatch, "ideal", "--plant", "ideal")
+    assert code0 == code1 == 0
+    a, b = Trajectory.from_csv(out0 / "trajectory.csv"), Trajectory.from_csv(out1 / "trajectory.csv")
+    for f in dataclasses.fields(Trajectory):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert (x is None and y is None) or np.array_equal(x, y), f.name
+    assert (out0 / "trajectory.csv").read_bytes() == (out1 / "trajectory.csv").read_bytes()
+    s0, s1 = (json.loads((o / "summary.json").read_text()) for o in (out0, out1))
+    assert s0["plant"]["name"] == "ideal" and s0["tracking"] is None
+    drop = {"plan_time_ms", "plant", "tracking"}
+    assert {k: v for k, v in s0.items() if k not in drop} == {k: v for k, v in s1.items() if k not in drop}
+    assert not a.has_commands
+
+
+def test_lagged_plant_drive(tmp_path, monkeypatch):
+    """The U-turn with the lagged plant: on the road to the end, the
+    summary's tracking figures, the command columns, the rate limit."""
+    code, out = _cli_drive(tmp_path, monkeypatch, "lagged", "--plant", "lagged")
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0 and summary["completed"] and summary["on_road"]
+    tk = summary["tracking"]
+    for key in ("lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad", "beta_error_rms_rad",
+                "saturation_share", "control_step_ms_p50", "control_step_ms_p99"):
+        assert math.isfinite(tk[key]), key
+    assert tk["lateral_error_rms_m"] < 0.3 and tk["lateral_error_max_m"] < 1.0
+    assert summary["plant"]["name"] == "lagged" and summary["plant"]["steer_rate_max_radps"] == 3.0
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == TRAJECTORY_COLUMNS + COMMAND_COLUMNS
+    tr = Trajectory.from_csv(out / "trajectory.csv")
+    rate = np.abs(np.diff(tr.delta_rad)) / np.diff(tr.t_s)
+    assert np.max(rate) <= 3.0 * (1 + 1e-6)                          # csv rounding: 9 digits
+    veh = load_vehicle()
+    assert np.all(np.abs(tr.delta_cmd_rad) <= veh.delta_max_rad + 1e-9)
+    assert np.all((tr.lam_cmd >= veh.lam_min - 1e-9) & (tr.lam_cmd <= veh.lam_max + 1e-9))
+    assert (out / "tracking.png").is_file()
