@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from esm.common.errors import ConfigError
-from esm.common.strict_yaml import Field, check_mapping, check_value, field, read_yaml_mapping, schema_of
+from esm.common.strict_yaml import (Field, check_mapping, check_value, field, read_yaml_mapping, resolve_base,
+                                    schema_of)
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
@@ -159,6 +160,13 @@ class PrimitivesConfig:
                                  doc="rear-slip targets of the transient family, evenly over the input box")
     transient_ramp_s: float = field(float, "s", positive=True,
                                     doc="time over which the transient inputs ramp from the start's to the target")
+    delta_rate_max_radps: float = field(
+        float, "rad/s", positive=True,
+        doc="largest steering rate of every primitive and of a refined plan: a committed plan's steering "
+            "never moves faster (a large value, e.g. 1000, lifts the limit)")
+    lam_rate_max_ps: float = field(
+        float, "1/s", positive=True,
+        doc="largest rear-slip rate of every primitive and of a refined plan (a large value lifts the limit)")
     transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                           doc="transient children ending with a larger |side-slip| are dropped")
     transient_rk4_step_s: float = field(float, "s", positive=True,
@@ -269,9 +277,6 @@ class RefineConfig:
                                          "(reason 'late'), so that search, solve and checks fit in T_rep")
     road_margin_m: float = field(float, "m", low=0.0, high=2.0,
                                  doc="footprint corners stay this far inside the edges at the shooting nodes")
-    delta_rate_max_radps: float = field(float, "rad/s", positive=True,
-                                        doc="largest steering rate of a refined plan")
-    lam_rate_max_ps: float = field(float, "1/s", positive=True, doc="largest rear-slip rate of a refined plan")
     w_rate_m: float = field(float, "m", low=0.0,
                             doc="cost per interval of the squared input rate, as a share of its limit "
                                 "(smoothness; 0 = off)")
@@ -414,21 +419,9 @@ def _check_section(where: str, data: Any, schema: dict[str, Field], complete: bo
 
 def _resolve_base(path: Path, base: Any) -> Path:
     """The file a ``base:`` entry of ``path`` names: a shipped config name
-    (``default``) or a path relative to ``path``'s folder."""
-    if not isinstance(base, str) or not base.strip():
-        raise ConfigError(f"{path}: '{BASE_KEY}' must be a shipped config name or a path to a .yaml file, "
-                          f"got {base!r}")
-    if Path(base).suffix in (".yaml", ".yml") or "/" in base or "\\" in base:
-        target = path.parent / base
-        if not target.is_file():
-            raise ConfigError(f"{path}: {BASE_KEY} '{base}' not found ({target} is not a file)")
-        return target
-    target = CONFIG_DIR / f"{base}.yaml"
-    if not target.is_file():
-        shipped = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
-        raise ConfigError(f"{path}: {BASE_KEY} '{base}' is not a shipped planner config "
-                          f"(shipped: {shipped}; or give a path to a .yaml file relative to this file)")
-    return target
+    (``default``) or a path relative to ``path``'s folder
+    (:func:`esm.common.strict_yaml.resolve_base`)."""
+    return resolve_base(path, base, CONFIG_DIR, "planner config", BASE_KEY)
 
 
 def _load_sections(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, dict[str, Any]]:

@@ -190,6 +190,9 @@ class PrimitiveLibrary:
         #: wheelbase (measured on U-turn plans: a shorter lever, such as the radius of
         #: gyration, leaves larger heading errors, a longer one gains little).
         self._yaw_lever_m = float(vehicle.wheelbase_m)
+        #: Largest input change [rad, -] within one primitive at the rate limits.
+        self.delta_reach_rad = cfg.primitives.delta_rate_max_radps * self.Ts
+        self.lam_reach = cfg.primitives.lam_rate_max_ps * self.Ts
         self.dv_up_max = self.limits.accel_max_mps2 * cfg.primitives.accel_limit_scale * self.Ts
         self.dv_down_max = self.limits.brake_max_mps2 * cfg.primitives.brake_limit_scale * self.Ts
         # Target pattern, in lattice steps.
@@ -207,6 +210,10 @@ class PrimitiveLibrary:
             ll = np.linspace(l_lo, l_hi, cfg.primitives.bicycle_n_lam) if cfg.primitives.bicycle_n_lam > 1 else np.array([0.5 * (l_lo + l_hi)])
             D, L = np.meshgrid(dd, ll, indexing="ij")
             self.bicycle_inputs = (D.ravel(), L.ravel())
+            #: The linear region's input ranges, with the zero input, ``(delta_lo, delta_hi,
+            #: lam_lo, lam_hi)``: a start whose inputs lie outside has no bicycle children
+            #: (the inputs ramp from the start's, and the linear tyres hold only inside).
+            self.bicycle_input_box = (min(d_lo, 0.0), max(d_hi, 0.0), min(l_lo, 0.0), max(l_hi, 0.0))
             sel = (np.abs(manifold.beta_rad) < cfg.primitives.bicycle_beta_lin_rad) & (np.abs(manifold.yaw_rate_radps) < cfg.primitives.bicycle_r_lin_radps)
             #: Largest lateral acceleration |v r| [m/s^2] of the ESM's linear-region equilibria.
             self.bicycle_a_lat_max = float(np.max(np.abs(manifold.v_mps[sel] * manifold.yaw_rate_radps[sel])))
@@ -227,7 +234,8 @@ class PrimitiveLibrary:
             substeps = int(round(p.transient_rk4_step_s / self.dt))
             self.transient = TransientModel(vehicle, surface, self.dt, self.M, ramp_steps,
                                             compiled=compiled, substeps=substeps, check_stride=self.check_stride,
-                                            threads=threads)
+                                            threads=threads, delta_rate_max_radps=p.delta_rate_max_radps,
+                                            lam_rate_max_ps=p.lam_rate_max_ps)
         #: The ramp families' drivability, poses and stray, compiled (None:
         #: the numpy rules of this class, the reference).
         self.ramp_kernel: RampKernel | None = None
@@ -268,7 +276,8 @@ class PrimitiveLibrary:
             rep = lambda a: np.repeat(a, n_off)
             beta1, r1, d_esm, l_esm = rep(beta1), rep(r1), rep(d_esm), rep(l_esm)
             ok = ((v1 - v0 <= self.dv_up_max) & (v0 - v1 <= self.dv_down_max)
-                  & (v1 >= self.vehicle.v_min_mps) & (v1 <= self.vehicle.v_max_mps))
+                  & (v1 >= self.vehicle.v_min_mps) & (v1 <= self.vehicle.v_max_mps)
+                  & self._inputs_reachable(k, d_esm, l_esm))
             n = int(ok.sum())
             fam.append(np.full(n, Family.ESM, dtype=np.int8))
             V.append(v1[ok]); B.append(beta1[ok]); R.append(r1[ok]); D1.append(d_esm[ok])
@@ -285,6 +294,8 @@ class PrimitiveLibrary:
             v1 = np.unique(np.clip(idx * q, self.vehicle.v_min_mps, self.vehicle.v_max_mps))
             v1 = v1[(v1 - v0 <= self.dv_up_max + 1e-9) & (v0 - v1 <= self.dv_down_max + 1e-9)]
             lam_a = self.lam_for_acceleration((v1 - v0) / self.Ts)
+            reach = self._inputs_reachable(k, np.zeros_like(v1), lam_a)
+            v1, lam_a = v1[reach], lam_a[reach]
             n = len(v1)
             fam.append(np.full(n, Family.STRAIGHT, dtype=np.int8))
             V.append(v1); B.append(np.zeros(n)); R.append(np.zeros(n)); D1.append(np.zeros(n))
@@ -293,6 +304,41 @@ class PrimitiveLibrary:
             e = np.zeros(0)
             return np.zeros(0, dtype=np.int8), e, e, e, e, e, e
         return tuple(np.concatenate(a) for a in (fam, V, B, R, D1, LS, L1))
+
+    def _inputs_reachable(self, k: StartKey, delta_rad: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """(C,) True where the inputs ``(delta, lam)`` are within the rate
+        limits' reach of the start's inputs in one primitive."""
+        return ((np.abs(delta_rad - k.delta_rad) <= self.delta_reach_rad + 1e-12)
+                & (np.abs(lam - k.lam) <= self.lam_reach + 1e-12))
+
+    def rate_limited(self, u: np.ndarray, rate_max: float) -> np.ndarray:
+        """The sequence (M+1,) nearest to ``u`` sample by sample whose steps
+        stay within ``rate_max`` [1/s] times the output step, with the same
+        first and last sample (which must be within reach of each other).
+
+        Each sample is clipped into the band that both ends can reach at the
+        limit and to within one step of the previous sample; the band keeps
+        that range non-empty, so the sequence ends on ``u[-1]`` exactly.
+        """
+        c = rate_max * self.dt
+        M = len(u) - 1
+        j = np.arange(M + 1)
+        lo = np.maximum(u[0] - c * j, u[-1] - c * (M - j))
+        hi = np.minimum(u[0] + c * j, u[-1] + c * (M - j))
+        out = np.empty_like(u)
+        out[0] = u[0]
+        for i in range(1, M + 1):
+            out[i] = min(max(u[i], lo[i], out[i - 1] - c), hi[i], out[i - 1] + c)
+        out[-1] = u[-1]
+        return out
+
+    def allowed_inputs(self, delta_rad: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Input sequences (M+1,) clipped to the input box, then
+        :meth:`rate_limited` at the configured limits (the ends kept)."""
+        pc, veh = self.config.primitives, self.vehicle
+        d = np.clip(delta_rad, -veh.delta_max_rad, veh.delta_max_rad)
+        lm = np.clip(lam, veh.lam_min, veh.lam_max)
+        return self.rate_limited(d, pc.delta_rate_max_radps), self.rate_limited(lm, pc.lam_rate_max_ps)
 
     def drivable(self, V: np.ndarray, B: np.ndarray, R: np.ndarray) -> np.ndarray:
         """(C,) True where each ramp's mean accelerations are within
@@ -379,14 +425,34 @@ class PrimitiveLibrary:
             e = np.where(better[:, None], e_new, e)             # the residual at the kept inputs
         return u[:, 0], u[:, 1]
 
+    def bicycle_input_at(self, k: StartKey, delta_rad: np.ndarray, lam: np.ndarray, t_s):
+        """Inputs of bicycle children at time ``t_s`` [s] into the primitive:
+        from the start's inputs towards the children's ``(delta, lam)`` at
+        the rate limits, then held (``t_s`` a number, or (M+1,) for (C, M+1))."""
+        pc = self.config.primitives
+        t = np.asarray(t_s, dtype=float)
+        delta_rad, lam = np.asarray(delta_rad, dtype=float), np.asarray(lam, dtype=float)
+        if t.ndim:
+            delta_rad, lam = delta_rad[:, None], lam[:, None]
+        d = k.delta_rad + np.clip(delta_rad - k.delta_rad, -pc.delta_rate_max_radps * t, pc.delta_rate_max_radps * t)
+        lm = k.lam + np.clip(lam - k.lam, -pc.lam_rate_max_ps * t, pc.lam_rate_max_ps * t)
+        return d, lm
+
     def _bicycle(self, k: StartKey, inputs: tuple[np.ndarray, np.ndarray] | None = None):
         """Bicycle family: (delta, lam, V, B, R) with V, B, R of shape (C, M+1),
-        for the configured inputs (or the given ``(delta, lam)`` arrays)."""
+        for the configured inputs (or the given ``(delta, lam)`` arrays): the
+        inputs move from the start's to these at the rate limits, then hold
+        (children beyond the limits' reach within a primitive are dropped)."""
         cfg = self.config
         if (self.bicycle_inputs is None or abs(k.beta_rad) >= cfg.primitives.bicycle_beta_lin_rad
                 or abs(k.r_radps) >= cfg.primitives.bicycle_r_lin_radps):
             return None
+        d_lo, d_hi, l_lo, l_hi = self.bicycle_input_box
+        if not (d_lo - 1e-9 <= k.delta_rad <= d_hi + 1e-9 and l_lo - 1e-9 <= k.lam <= l_hi + 1e-9):
+            return None
         delta, lam = self.bicycle_inputs if inputs is None else inputs
+        reach = self._inputs_reachable(k, delta, lam)
+        delta, lam = delta[reach], lam[reach]
         n = len(delta)
         h = cfg.primitives.bicycle_dt_s
         nb = int(round(self.Ts / h))
@@ -395,9 +461,10 @@ class PrimitiveLibrary:
         Vb, Bb, Rb = [x[:, 0]], [x[:, 1]], [x[:, 2]]
         vmin = self.vehicle.v_min_mps
 
-        def f(_t: float, x_: np.ndarray) -> np.ndarray:
+        def f(t: float, x_: np.ndarray) -> np.ndarray:
+            d_t, l_t = self.bicycle_input_at(k, delta, lam, t)
             return np.stack(linear_dynamics(self.vehicle, self.tyre, np.maximum(x_[:, 0], vmin), x_[:, 1], x_[:, 2],
-                                            delta, lam), axis=-1)
+                                            d_t, l_t), axis=-1)
 
         for j in range(nb):
             x = rk4_step(f, j * h, x, h)
@@ -607,20 +674,26 @@ class PrimitiveLibrary:
                                ro.delta_rad[0], ro.lam[0])
         if fam == Family.BICYCLE:
             _, _, V, B, R = self._bicycle(k, (one(b.delta_rad), one(b.lam)))
-            Dl = np.full_like(V, b.delta_rad[index])
-            Lm = np.full_like(V, b.lam[index])
+            Dl, Lm = self.bicycle_input_at(k, one(b.delta_rad), one(b.lam), np.arange(self.M + 1) * self.dt)
         else:
             ls = np.array([k.lam]) if fam == Family.ESM else one(b.lam)
             V, B, R, Dl, Lm = self._ramps(k, one(b.v_mps), one(b.beta_rad), one(b.r_radps),
                                           one(b.delta_rad), ls, one(b.lam))
             if fam in (Family.ESM, Family.STRAIGHT):
-                # A full reference: the inputs that make the model follow the
-                # ramp (the drivability check's answer, refined), not a blend
-                # of the two equilibria's inputs.
-                # The last sample keeps the end's own inputs (the equilibrium's):
-                # the next primitive starts from them, as the search assumed.
+                # The inputs that make the model follow the ramp as nearly as
+                # it can, sample by sample (the drivability check's answer,
+                # refined), not a blend of the two equilibria's inputs. The
+                # first sample keeps the start's inputs (the previous
+                # primitive's last), the last the end's own (the
+                # equilibrium's, which the next primitive starts from), and in
+                # between the inputs move no faster than the rate limits
+                # (:meth:`allowed_inputs`). Fed open loop, they end about
+                # 0.1 m from the ramp's end (bench/bench_reference.py): the
+                # ramp itself is only drivable to the drivability tolerance.
                 d, lm = self.ramp_inputs(V[0], B[0], R[0])
+                d[0], lm[0] = k.delta_rad, k.lam
                 d[-1], lm[-1] = b.delta_rad[index], b.lam[index]
+                d, lm = self.allowed_inputs(d, lm)
                 Dl, Lm = d[None, :], lm[None, :]
         X, Y, psi = self._poses(V, B, R)
         return FineSamples(X[0], Y[0], psi[0], V[0], B[0], R[0], Dl[0], Lm[0])

@@ -277,7 +277,8 @@ class HorizonRefiner:
 
     Args:
         vehicle, surface: the car and the surface (the model's numbers).
-        config: the planner config (``timing`` and ``refine`` sections).
+        config: the planner config (``timing`` and ``refine`` sections, and
+            the input rate limits of ``primitives``).
         compiled: compile the NLP's functions to C (cached on disk); False
             evaluates them in CasADi's virtual machine (slower, same problem).
     """
@@ -285,6 +286,8 @@ class HorizonRefiner:
     def __init__(self, vehicle: Vehicle, surface: Surface, config: PlannerConfig, compiled: bool = True):
         self.vehicle, self.surface = vehicle, surface
         self.timing, self.cfg = config.timing, config.refine
+        #: Input rate limits [rad/s, 1/s]: the primitives' (one limit for every plan).
+        self.rate_max = (config.primitives.delta_rate_max_radps, config.primitives.lam_rate_max_ps)
         rc, tm = self.cfg, self.timing
         self.h_s = rc.interval_s
         self.n_intervals = int(round(tm.horizon_s / self.h_s))
@@ -321,7 +324,7 @@ class HorizonRefiner:
         nx, nu, M = len(FrenetState), len(InputIndex), W.points
         F = FrenetState
         xs, us = ca.DM(_X_SCALE), ca.DM(_U_SCALE)
-        rate_max = ca.DM([rc.delta_rate_max_radps, rc.lam_rate_max_ps])
+        rate_max = ca.DM(list(self.rate_max))
         # One interval: scaled (z_a, u_a, z_b, u_b) and its road window.
         za, zb = ca.SX.sym("za", nx), ca.SX.sym("zb", nx)
         ua, ub = ca.SX.sym("ua", nu), ca.SX.sym("ub", nu)

@@ -5,8 +5,9 @@ The ESM family moves between steady states along straight lines in
 unwinds, the tyre forces still point to the old side, and the full model
 leaves a drift through a short counter-yaw that a linear ramp cannot show.
 This family asks the model itself: from the start's state and inputs, the
-inputs ramp linearly to a target ``(delta, lam)`` within ``ramp_s`` and are
-then held for the rest of the primitive, and all six states are integrated
+inputs ramp linearly to a target ``(delta, lam)`` within ``ramp_s`` (longer
+where the actuators' rate limits need it) and are then held for the rest of
+the primitive, and all six states are integrated
 with RK4 (:func:`esm.simulate.rk4_step`'s scheme) on the one model of
 :mod:`esm.model`. The targets form a grid over the whole input box, plus the
 start's own inputs (hold), so entries, flips and exits are all among the
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 
 import casadi as ca
 import numpy as np
@@ -162,12 +164,24 @@ def hermite(x0, f0, x1, f1, h: float, theta: float):
     return h00 * x0 + (h10 * h) * f0 + h01 * x1 + (h11 * h) * f1
 
 
-def input_profile(u0: np.ndarray, u_target: np.ndarray, steps: int, ramp_steps: int) -> np.ndarray:
+def input_profile(u0: np.ndarray, u_target: np.ndarray, steps: int, ramp_steps) -> np.ndarray:
     """Ramp-and-hold input samples: (C, steps+1) from ``u0`` (C,) to
-    ``u_target`` (C,) linearly over the first ``ramp_steps`` steps, then held."""
-    w = np.minimum(np.arange(steps + 1) / max(ramp_steps, 1), 1.0)
+    ``u_target`` (C,) linearly over the first ``ramp_steps`` steps (one
+    number, or (C,) per child), then held at the target exactly."""
+    n = np.maximum(np.asarray(ramp_steps, dtype=float), 1.0)
+    w = np.minimum(np.arange(steps + 1)[None, :] * (1.0 / np.atleast_1d(n))[:, None], 1.0)
     u0 = np.asarray(u0, dtype=float)[:, None]
-    return u0 + w * (np.asarray(u_target, dtype=float)[:, None] - u0)
+    return np.asarray(u_target, dtype=float)[:, None] * w + u0 * (1.0 - w)
+
+
+def ramp_steps_for(change: np.ndarray, rate_max: float, dt_s: float, ramp_steps: int, substeps: int) -> np.ndarray:
+    """Output steps (C,) of a rate-limited ramp: at least ``ramp_steps``,
+    long enough that ``|change|`` is covered at ``rate_max`` [1/s], rounded
+    up to whole RK4 steps (``substeps`` output steps), so that every kink of
+    the input lies on an RK4 node. ``rate_max`` = inf: ``ramp_steps``."""
+    need = np.abs(np.asarray(change, dtype=float)) / (rate_max * dt_s) if np.isfinite(rate_max) else 0.0
+    n = np.maximum(float(ramp_steps), need)
+    return substeps * np.ceil(n / substeps - 1e-9)
 
 
 class TransientModel:
@@ -193,6 +207,13 @@ class TransientModel:
             numbers.
         substeps: output steps per RK4 step (the RK4 step is
             ``substeps dt_s``; it must divide ``steps`` and ``ramp_steps``).
+        delta_rate_max_radps, lam_rate_max_ps: largest steering rate
+            [rad/s] and rear-slip rate [1/s] of a ramp: a larger change
+            ramps for longer than ``ramp_steps`` (:func:`ramp_steps_for`), and
+            a target the limit cannot reach within the primitive is moved
+            towards the start's input until it can
+            (:meth:`reachable_targets`; the children then end at the moved
+            target). Default: no limit.
 
     Attributes:
         compiled: the :class:`esm.common.compiled.CompiledFunction` of the
@@ -204,7 +225,8 @@ class TransientModel:
 
     def __init__(self, vehicle: Vehicle, surface: Surface, dt_s: float, steps: int, ramp_steps: int,
                  compiled: bool = False, cache_dir=None, substeps: int = 1,
-                 check_stride: int | None = None, threads: int = 1):
+                 check_stride: int | None = None, threads: int = 1,
+                 delta_rate_max_radps: float = math.inf, lam_rate_max_ps: float = math.inf):
         if not 1 <= ramp_steps <= steps:
             raise ValueError(f"ramp_steps must be in [1, {steps}], got {ramp_steps}")
         if substeps < 1 or steps % substeps or ramp_steps % substeps:
@@ -212,6 +234,9 @@ class TransientModel:
         self.vehicle, self.surface = vehicle, surface
         self.dt_s, self.steps, self.ramp_steps = float(dt_s), int(steps), int(ramp_steps)
         self.substeps = int(substeps)
+        if not (delta_rate_max_radps > 0.0 and lam_rate_max_ps > 0.0):
+            raise ValueError(f"input rate limits must be positive, got {delta_rate_max_radps}, {lam_rate_max_ps}")
+        self.delta_rate_max_radps, self.lam_rate_max_ps = float(delta_rate_max_radps), float(lam_rate_max_ps)
         self.check_stride = int(check_stride) if check_stride is not None else self.steps
         if self.check_stride < 1 or self.steps % self.check_stride:
             raise ValueError(f"check_stride must divide steps ({steps}), got {check_stride}")
@@ -255,30 +280,29 @@ class TransientModel:
         S = StateIndex
         n_s = len(S)
         q = self.substeps
-        h, n_rk, ramp_t = self.dt_s * q, self.steps // q, self.ramp_steps * self.dt_s
-        # One RK4 step: (x, k1, inputs) -> (x1, f1, samples in between), one
-        # function per distinct ramp weights (during the ramp; then one for the
-        # hold). The weights are numbers in the expressions, so the hold's
-        # input is the target itself, exactly (delta0 + 1 (target - delta0)
-        # simplifies to it).
+        h, n_rk = self.dt_s * q, self.steps // q
+        # One RK4 step: (x, k1, inputs, t) -> (x1, f1, samples in between),
+        # the same function for every step. Each input ramps linearly over its
+        # own time T (at least the ramp time, longer where the rate limit
+        # needs it; a whole number of RK4 steps, so the kinks lie on nodes):
+        # u(t) = target w + start (1 - w), w = min(t / T, 1), so the hold's
+        # input is the target itself, exactly.
         x, k1 = ca.SX.sym("x", n_s), ca.SX.sym("k1", n_s)
-        u = ca.SX.sym("u", 4)                                    # delta0, lam0, delta_target, lam_target
-        rhs = lambda x_, w: self._rhs(x_, u[0] + w * (u[2] - u[0]), u[1] + w * (u[3] - u[1]))
-        steps: dict[tuple[float, float, float], ca.Function] = {}
+        u = ca.SX.sym("u", 6)                  # delta0, lam0, delta_target, lam_target, 1/T_delta, 1/T_lam
+        t_sym = ca.SX.sym("t")
 
-        def step_for(w_half: float, w_end: float, w_next: float) -> ca.Function:
-            key = (w_half, w_end, w_next)
-            if key not in steps:
-                k2 = rhs(x + (0.5 * h) * k1, w_half)
-                k3 = rhs(x + (0.5 * h) * k2, w_half)
-                k4 = rhs(x + h * k3, w_end)
-                x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                f1 = rhs(x1, w_next)                                 # the next step's first stage
-                mids = [hermite(x, k1, x1, f1, h, i / q) for i in range(1, q)]
-                steps[key] = ca.Function(f"transient_step{len(steps)}", [x, k1, u],
-                                         [x1, f1, ca.horzcat(*mids) if mids else ca.SX(n_s, 0)])
-            return steps[key]
+        def rhs(x_, tau):
+            wd, wl = ca.fmin(tau * u[4], 1.0), ca.fmin(tau * u[5], 1.0)
+            return self._rhs(x_, u[2] * wd + u[0] * (1.0 - wd), u[3] * wl + u[1] * (1.0 - wl))
 
+        k2 = rhs(x + (0.5 * h) * k1, t_sym + 0.5 * h)
+        k3 = rhs(x + (0.5 * h) * k2, t_sym + 0.5 * h)
+        k4 = rhs(x + h * k3, t_sym + h)
+        x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        f1 = rhs(x1, t_sym + h)                                      # the next step's first stage
+        mids = [hermite(x, k1, x1, f1, h, i / q) for i in range(1, q)]
+        step = ca.Function("transient_step", [x, k1, u, t_sym],
+                           [x1, f1, ca.horzcat(*mids) if mids else ca.SX(n_s, 0)])
         first = ca.Function("transient_first", [x, u], [rhs(x, 0.0)])
         # The summary of the samples (6 x (M+1)).
         X = ca.SX.sym("samples", n_s, self.steps + 1)
@@ -296,19 +320,43 @@ class TransientModel:
         post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
         # The rollout: the steps in a row, from the start.
         z = ca.MX.sym("z", len(_ROLLOUT_INPUTS))
-        uz = ca.vertcat(z[3], z[4], z[5], z[6])
+        inv_t = [1.0 / (self.dt_s * self._ramp_steps_mx(z[i_t] - z[i_0], rate))
+                 for i_0, i_t, rate in ((3, 5, self.delta_rate_max_radps), (4, 6, self.lam_rate_max_ps))]
+        uz = ca.vertcat(z[3], z[4], z[5], z[6], inv_t[0], inv_t[1])
         xm = ca.vertcat(0.0, 0.0, 0.0, z[0], z[1], z[2])          # the start: origin, heading 0, (v, beta, r)
         km = first(xm, uz)
         samples = [xm]
         for j in range(n_rk):
-            t = j * h
-            step = step_for(min((t + 0.5 * h) / ramp_t, 1.0), min((t + h) / ramp_t, 1.0),
-                            min((j + 1) * h / ramp_t, 1.0))
-            xm, km, mid = step(xm, km, uz)
+            xm, km, mid = step(xm, km, uz, j * h)
             samples += [mid[:, i] for i in range(q - 1)] + [xm]
         states = ca.horzcat(*samples)
         return (ca.Function("transient_rollout", [z], [states], ["z"], ["states"]),
                 ca.Function("transient_summary", [z], [post(states)], ["z"], ["summary"]))
+
+    def _ramp_steps_mx(self, change, rate_max: float):
+        """:func:`ramp_steps_for` of this model, symbolic (CasADi)."""
+        n = ca.MX(float(self.ramp_steps))
+        if math.isfinite(rate_max):
+            n = ca.fmax(n, ca.fabs(change) / (rate_max * self.dt_s))
+        return self.substeps * ca.ceil(n / self.substeps - 1e-9)
+
+    def ramp_steps_of(self, delta0_rad: float, lam0: float, delta_target_rad: np.ndarray,
+                   lam_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Output steps (C,) over which steering and rear slip ramp to each
+        target (:func:`ramp_steps_for`): the rollouts' own rule."""
+        q = self.substeps
+        return (ramp_steps_for(np.asarray(delta_target_rad) - delta0_rad, self.delta_rate_max_radps, self.dt_s,
+                               self.ramp_steps, q),
+                ramp_steps_for(np.asarray(lam_target) - lam0, self.lam_rate_max_ps, self.dt_s, self.ramp_steps, q))
+
+    def reachable_targets(self, delta0_rad: float, lam0: float, delta_target_rad: np.ndarray,
+                          lam_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The targets, each moved towards the start's input until the rate
+        limit reaches it within the primitive (unchanged without limits)."""
+        T = self.steps * self.dt_s
+        reach = lambda u0, uT, rate: u0 + np.clip(np.asarray(uT, dtype=float) - u0, -rate * T, rate * T)
+        return (reach(delta0_rad, delta_target_rad, self.delta_rate_max_radps),
+                reach(lam0, lam_target, self.lam_rate_max_ps))
 
     def _rhs(self, x, delta, lam):
         """The model's state derivative (6,) at state ``x`` (6,) under ``(delta, lam)``."""
@@ -333,8 +381,7 @@ class TransientModel:
         :class:`PendingSummaries` gives them. With the compiled column loop
         and ``threads > 1`` the batch runs on the worker threads and this
         returns at once; otherwise it is computed here."""
-        dT = np.asarray(delta_target_rad, dtype=float)
-        lT = np.asarray(lam_target, dtype=float)
+        dT, lT = self.reachable_targets(delta0_rad, lam0, delta_target_rad, lam_target)
         C, K = len(dT), self.steps // self.check_stride
         n_out = 3 * K + 7 + 8 * K
 
@@ -378,8 +425,7 @@ class TransientModel:
             delta0_rad, lam0: the inputs applied at the start.
             delta_target_rad, lam_target: (C,) the targets of the ramps.
         """
-        dT = np.asarray(delta_target_rad, dtype=float)
-        lT = np.asarray(lam_target, dtype=float)
+        dT, lT = self.reachable_targets(delta0_rad, lam0, delta_target_rad, lam_target)
         C = len(dT)
         if C == 0:
             e = np.zeros((0, self.steps + 1))
@@ -389,6 +435,7 @@ class TransientModel:
             fm = self._mapped[C] = self._one.map(C)
         flat = np.asarray(fm(self._inputs_matrix(v_mps, beta_rad, r_radps, delta0_rad, lam0, dT, lT)))                              # (6, C (M+1)), child-major blocks
         states = flat.reshape(len(StateIndex), C, self.steps + 1).transpose(1, 2, 0)
-        delta = input_profile(np.full(C, delta0_rad), dT, self.steps, self.ramp_steps)
-        lam = input_profile(np.full(C, lam0), lT, self.steps, self.ramp_steps)
+        n_delta, n_lam = self.ramp_steps_of(delta0_rad, lam0, dT, lT)
+        delta = input_profile(np.full(C, delta0_rad), dT, self.steps, n_delta)
+        lam = input_profile(np.full(C, lam0), lT, self.steps, n_lam)
         return TransientRollouts(np.ascontiguousarray(states), delta, lam)

@@ -60,7 +60,11 @@ primitives:                    # motion primitive families and their drivability
   transient_enabled: true
   transient_n_delta: 9         # [-] steering targets over [-delta_max, delta_max]
   transient_n_lam: 5           # [-] rear-slip targets over [lam_min, lam_max]
-  transient_ramp_s: 0.2        # [s] ramp time of the inputs, then held
+  transient_ramp_s: 0.2        # [s] ramp time of the inputs (longer where the rate limits below need it), then held
+  # Input rate limits of every family (and of a refined plan): a committed
+  # plan's inputs never move faster, so an actuator can follow them.
+  delta_rate_max_radps: 3.0    # [rad/s] steering rate limit (a large value, e.g. 1000, lifts it)
+  lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit
   transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
   transient_rk4_step_s: 0.04   # [s] RK4 step of the rollouts (output samples between nodes: cubic Hermite)
 
@@ -115,8 +119,6 @@ refine:                        # refinement of each searched plan into a locally
   max_iterations: 30           # [-] iteration cap of one solve (deterministic); a capped solve keeps the searched plan
   search_time_max_s: 0.35      # [s] a search slower than this skips the refinement ('late'): search + solve fit in T_rep
   road_margin_m: 0.2           # [m] corners this far inside the edges at the shooting nodes
-  delta_rate_max_radps: 3.0    # [rad/s] steering rate limit of a refined plan
-  lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit of a refined plan
   w_rate_m: 0.01               # [m] per interval per squared rate (as a share of its limit): smoothness
   beta_max_rad: 1.3            # [rad] |side-slip| bound
   terminal_dv_mps: 0.5         # [m/s] end speed at most this above the searched plan's (which has a recovery)

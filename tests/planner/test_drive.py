@@ -184,7 +184,7 @@ def test_base_cycles_and_missing_bases_are_clear_errors(tmp_path):
         load_planner_config(_write(tmp_path, "base: defualt\n"))
     with pytest.raises(ConfigError, match="base 'nowhere.yaml' not found"):
         load_planner_config(_write(tmp_path, "base: nowhere.yaml\n"))
-    with pytest.raises(ConfigError, match="'base' must be a shipped config name or a path"):
+    with pytest.raises(ConfigError, match="'base' must be a shipped planner config name or a path"):
         load_planner_config(_write(tmp_path, "base: [default]\n"))
 
 

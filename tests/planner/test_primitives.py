@@ -94,3 +94,54 @@ def test_fine_samples_are_cached_and_read_only(lib):
     assert lib.fine(k, i) is first
     with pytest.raises(ValueError):
         first.v_mps[0] = 0.0
+
+
+def test_rate_limited_keeps_the_ends_and_the_limit(lib):
+    """The projection of an input sequence onto the rate limit: the ends are
+    kept, every step is within the limit, and a sequence already within it
+    is unchanged."""
+    M, dt = lib.M, lib.dt
+    rate = 3.0
+    u = np.zeros(M + 1)
+    u[1:-1], u[-1] = 0.4, -0.5                 # jumps of 0.4 and 0.9 rad at the ends
+    out = lib.rate_limited(u, rate)
+    assert out[0] == 0.0 and out[-1] == -0.5
+    assert np.max(np.abs(np.diff(out))) <= rate * dt + 1e-12
+    # the middle, which both ends can reach at the limit, keeps the wanted 0.4
+    assert out[M // 2] == pytest.approx(0.4)
+    smooth = 0.3 * np.sin(np.linspace(0.0, np.pi, M + 1))
+    np.testing.assert_array_equal(lib.rate_limited(smooth, rate), smooth)
+
+
+def test_every_family_ramps_its_inputs_within_the_rate_limits(lib, manifold):
+    """Fine samples of every child of a drifting start and of a straight
+    start: the first sample holds the start's inputs and no step of either
+    input is faster than the configured limits."""
+    p = lib.config.primitives
+    v, d, lam, ok = lib.maps.lookup(np.array([0.4]), np.array([-0.5]))
+    assert ok[0]
+    starts = [StartKey(float(v[0]), 0.4, -0.5, float(d[0]), float(lam[0])),
+              StartKey(12.0, 0.0, 0.0, 0.0, 0.0), StartKey(12.0, 0.0, 0.0, 0.05, 0.04)]
+    seen = set()
+    for k in starts:
+        b = lib.batch(k)
+        for i in range(len(b)):
+            fs = lib.fine(k, i)
+            seen.add(int(b.family[i]))
+            assert fs.delta_rad[0] == pytest.approx(k.delta_rad, abs=1e-12)
+            assert fs.lam[0] == pytest.approx(k.lam, abs=1e-12)
+            assert fs.delta_rad[-1] == pytest.approx(b.delta_rad[i], abs=1e-12)
+            assert np.max(np.abs(np.diff(fs.delta_rad))) <= p.delta_rate_max_radps * lib.dt + 1e-9
+            assert np.max(np.abs(np.diff(fs.lam))) <= p.lam_rate_max_ps * lib.dt + 1e-9
+    assert seen == {Family.ESM, Family.STRAIGHT, Family.BICYCLE, Family.TRANSIENT}
+
+
+def test_bicycle_children_need_a_start_inside_the_linear_region(lib):
+    """The linear tyres hold only for the linear region's inputs: a start
+    under full wheel spin has no bicycle children (its inputs would ramp
+    from there), the same state with small inputs has."""
+    lam_spin = lib.vehicle.lam_max
+    spin = lib.batch(StartKey(10.0, 0.0, 0.0, 0.0, lam_spin))
+    calm = lib.batch(StartKey(10.0, 0.0, 0.0, 0.0, 0.04))
+    assert not np.any(spin.family == Family.BICYCLE)
+    assert np.any(calm.family == Family.BICYCLE)

@@ -20,8 +20,10 @@ S, U = StateIndex, InputIndex
 
 
 def _config(**refine):
+    """Refinement on; the search-time rule ('late') off unless given, since
+    on a loaded machine any search can take longer than its default."""
     base = load_planner_config()
-    return base.overridden("test", {"refine": {"enabled": True, **refine}})
+    return base.overridden("test", {"refine": {"enabled": True, "search_time_max_s": 5.0, **refine}})
 
 
 @pytest.fixture(scope="module")
@@ -93,16 +95,20 @@ def test_a_refined_plan_is_a_full_reference_on_the_road(uturn_pair, vehicle, gra
         assert abs(end[S.PSI] - ref[S.PSI]) <= 0.01
 
 
-def test_refined_inputs_respect_the_rate_limits(uturn_pair):
+def test_refined_and_searched_inputs_respect_the_rate_limits(uturn_pair):
+    """Every plan, refined or searched, keeps the one input rate limit of
+    the primitives section, and so does the lap driven on them."""
     _, planner, searched, result = uturn_pair
-    rc = planner.config.refine
-    for refined in _refined_plans(result):
-        dt = np.diff(refined.t_s)
-        assert np.max(np.abs(np.diff(refined.inputs[:, U.DELTA])) / dt) <= rc.delta_rate_max_radps + 1e-6
-        assert np.max(np.abs(np.diff(refined.inputs[:, U.LAM])) / dt) <= rc.lam_rate_max_ps + 1e-6
-        assert np.all(np.abs(refined.inputs[:, U.DELTA]) <= planner.vehicle.delta_max_rad + 1e-9)
-    # the searched plan's transients ramp faster than the limit (why the limit matters)
-    assert np.max(np.abs(np.diff(searched.inputs[:, U.DELTA])) / np.diff(searched.t_s)) > rc.delta_rate_max_radps
+    pc = planner.config.primitives
+    for plan in _refined_plans(result) + [searched]:
+        dt = np.diff(plan.t_s)
+        assert np.max(np.abs(np.diff(plan.inputs[:, U.DELTA])) / dt) <= pc.delta_rate_max_radps + 1e-6
+        assert np.max(np.abs(np.diff(plan.inputs[:, U.LAM])) / dt) <= pc.lam_rate_max_ps + 1e-6
+        assert np.all(np.abs(plan.inputs[:, U.DELTA]) <= planner.vehicle.delta_max_rad + 1e-9)
+    tr = result.trajectory
+    dt = np.diff(tr.t_s)
+    assert np.max(np.abs(np.diff(tr.delta_rad)) / dt) <= pc.delta_rate_max_radps + 1e-6
+    assert np.max(np.abs(np.diff(tr.lam)) / dt) <= pc.lam_rate_max_ps + 1e-6
 
 
 def test_a_capped_solve_keeps_the_searched_plan(manifold, vehicle, gravel, uturn_pair):

@@ -140,3 +140,40 @@ def test_summaries_are_the_rollouts_at_the_checks(vehicle, gravel):
     assert np.all(stray > 0.0)
     np.testing.assert_allclose(sm.stray_m, stray, rtol=0, atol=1e-12)
     np.testing.assert_allclose(sm.chord_m, chord, rtol=0, atol=1e-12)
+
+
+def test_rate_limited_ramps_take_longer_and_stay_exact(vehicle, gravel):
+    """Under rate limits a large input change ramps for longer (whole RK4
+    steps), never faster than the limit; a target beyond the limit's reach
+    within the primitive is moved towards the start; the states still match
+    a fine simulation of the reported inputs."""
+    rate_d, rate_l = 3.0, 5.0
+    tm = TransientModel(vehicle, gravel, DT, STEPS, RAMP, substeps=2, delta_rate_max_radps=rate_d,
+                        lam_rate_max_ps=rate_l)
+    free = TransientModel(vehicle, gravel, DT, STEPS, RAMP, substeps=2)
+    dT = np.array([0.6, -0.6, 0.1])
+    lT = np.array([1.5, -0.5, 0.2])
+    ro = tm.rollouts(12.0, 0.3, -0.5, -0.5, 0.0, dT, lT)
+    for u, rate in ((ro.delta_rad, rate_d), (ro.lam, rate_l)):
+        assert np.max(np.abs(np.diff(u, axis=1))) <= rate * DT + 1e-9
+    # 1.1 rad at 3 rad/s: 0.3667 s, rounded up to 0.40 s (10 RK4 steps of 0.04 s)
+    n_delta, n_lam = tm.ramp_steps_of(-0.5, 0.0, dT, lT)
+    np.testing.assert_array_equal(n_delta, [20, 10, 10])      # 0.6 rad: 0.2 s, the ramp time
+    np.testing.assert_array_equal(n_lam, [16, 10, 10])      # 1.5 at 5/s: 0.3 s -> 16 steps (0.32 s)
+    np.testing.assert_allclose(ro.delta_rad[0, 20:], 0.6, rtol=0, atol=1e-15)
+    # without limits the same targets ramp in RAMP steps
+    ro_free = free.rollouts(12.0, 0.3, -0.5, -0.5, 0.0, dT, lT)
+    np.testing.assert_allclose(ro_free.delta_rad[0, RAMP:], 0.6, rtol=0, atol=1e-15)
+    assert np.max(np.abs(np.diff(ro_free.delta_rad, axis=1))) > 1.5 * rate_d * DT     # 5.5 rad/s
+    t = np.arange(STEPS + 1) * DT
+    for i in range(len(dT)):
+        u = np.column_stack([ro.delta_rad[i], ro.lam[i]])
+        sim = simulate(vehicle, gravel, ro.states[i, 0], t, u, dt_max_s=0.002)
+        err = np.abs(sim.states[-1] - ro.states[i, -1])
+        assert np.hypot(err[S.X], err[S.Y]) < 0.01 and err[S.PSI] < 0.005
+    # beyond reach: 0.8 s at 0.5 rad/s covers 0.4 rad, so -0.5 -> 0.6 ends at -0.1
+    slow = TransientModel(vehicle, gravel, DT, STEPS, RAMP, substeps=2, delta_rate_max_radps=0.5)
+    d_reach, _ = slow.reachable_targets(-0.5, 0.0, dT, lT)
+    np.testing.assert_allclose(d_reach, [-0.1, -0.6, -0.1])
+    summ = slow.summaries(12.0, 0.3, -0.5, -0.5, 0.0, dT, lT)
+    np.testing.assert_allclose(summ.delta_end_rad, d_reach)
