@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench fuzz clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,8 +24,15 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
+# Random tracks (issue 22): FUZZ_EXAMPLES closed tracks (and a quarter as many
+# open roads and CSV laps), driven and judged; writes out/fuzz/record.json.
+FUZZ_EXAMPLES ?= 100
+FUZZ_WORKERS ?= 1
+fuzz: setup
+	$(BIN)/python -m planner.fuzz --closed $(FUZZ_EXAMPLES) --workers $(FUZZ_WORKERS) --out out/fuzz
+
 bench: setup
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache .hypothesis

@@ -8,7 +8,10 @@ Its :class:`ManifoldMaps` interpolate ``v``, ``delta`` and ``lam`` over the
 File format (``.npz``): 1-D arrays ``R_m, v_mps, beta_rad, yaw_rate_radps,
 delta_rad, lambda, Fzf_N, Fzr_N, residual`` of equal length, and
 ``metadata_json`` (a JSON string: vehicle, surface, settings, failures,
-branch ends, folds, cache key).
+branch ends, folds, cache key, and ``arrays_sha256``, a hash of the arrays'
+bytes). :meth:`Manifold.load` checks the zip members' CRCs, the array
+lengths and the hash, so a corrupt or truncated file is refused (and
+:func:`load_or_build` rebuilds it, with a warning).
 
 Folded manifolds. Where a radius's branch folds, one ``(R, beta)`` holds two
 or three equilibria at different speeds. All of them are kept in the file,
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import io
 import json
 import logging
@@ -239,8 +243,9 @@ class Manifold:
         """Write the ``.npz`` atomically (temporary file in the same folder, then rename)."""
         path = Path(path)
         buf = io.BytesIO()
-        arrays = {FILE_NAMES[f]: np.asarray(getattr(self, f)) for f in ARRAY_FIELDS}
-        np.savez(buf, metadata_json=np.array(json.dumps(self.metadata())), **arrays)
+        arrays = {FILE_NAMES[f]: np.asarray(getattr(self, f), dtype=float) for f in ARRAY_FIELDS}
+        meta = self.metadata() | {"arrays_sha256": arrays_digest(arrays[FILE_NAMES[f]] for f in ARRAY_FIELDS)}
+        np.savez(buf, metadata_json=np.array(json.dumps(meta)), **arrays)
         write_bytes(path, buf.getvalue())
         return path
 
@@ -249,7 +254,9 @@ class Manifold:
         """Read a file written by :meth:`save`.
 
         Raises:
-            ConfigError: missing file, or not an ESM file of this format.
+            ConfigError: missing file, not an ESM file of this format, or a
+                corrupt one (bad zip member CRC, truncated, arrays of unequal
+                length, or arrays whose hash differs from the one stored).
         """
         path = Path(path)
         try:
@@ -258,15 +265,35 @@ class Manifold:
                 arrays = {f: np.asarray(z[FILE_NAMES[f]], dtype=float) for f in ARRAY_FIELDS}
         except FileNotFoundError:
             raise ConfigError(f"{path}: ESM file not found") from None
-        except (KeyError, ValueError, OSError) as exc:
-            raise ConfigError(f"{path}: not an ESM file ({exc})") from None
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise ConfigError(f"{path}: ESM format version {meta.get('format_version')}, expected {FORMAT_VERSION}")
-        return cls(**arrays, vehicle=Vehicle(**meta["vehicle"]), surface=Surface(**meta["surface"]),
-                   settings=BuildSettings(**meta["settings"]),
-                   failures=tuple((f["R_m"], f["beta_rad"]) for f in meta["failures"]),
-                   stops=tuple((f["R_m"], f["beta_rad"], f["reason"]) for f in meta["branch_ends"]),
-                   folds=tuple(meta.get("folds", ())))
+        except Exception as exc:  # noqa: BLE001 - zip, zlib, JSON and numpy errors of a damaged file
+            raise ConfigError(f"{path}: not an ESM file or damaged ({type(exc).__name__}: {exc})") from None
+        if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
+            version = meta.get("format_version") if isinstance(meta, dict) else None
+            raise ConfigError(f"{path}: ESM format version {version}, expected {FORMAT_VERSION}")
+        lengths = {a.shape for a in arrays.values()}
+        if len(lengths) != 1 or len(next(iter(lengths))) != 1:
+            raise ConfigError(f"{path}: damaged ESM file (arrays of shapes {sorted(lengths)})")
+        stored = meta.get("arrays_sha256")
+        if stored is not None and stored != arrays_digest(arrays[f] for f in ARRAY_FIELDS):
+            raise ConfigError(f"{path}: damaged ESM file (the arrays do not match their stored hash)")
+        try:
+            return cls(**arrays, vehicle=Vehicle(**meta["vehicle"]), surface=Surface(**meta["surface"]),
+                       settings=BuildSettings(**meta["settings"]),
+                       failures=tuple((f["R_m"], f["beta_rad"]) for f in meta["failures"]),
+                       stops=tuple((f["R_m"], f["beta_rad"], f["reason"]) for f in meta["branch_ends"]),
+                       folds=tuple(meta.get("folds", ())))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{path}: damaged ESM metadata ({type(exc).__name__}: {exc})") from None
+
+
+def arrays_digest(arrays) -> str:
+    """SHA-256 (hex) of float64 arrays' bytes, in order (with their lengths)."""
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def primary_sheet(R_m: np.ndarray, beta_rad: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
@@ -312,17 +339,22 @@ def build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = N
 def load_or_build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = None,
                   cache_dir: str | Path | None = None) -> Manifold:
     """The manifold for these parameters: from the cache if built before
-    (keyed by a hash of vehicle, surface and settings), else built and cached."""
+    (keyed by a hash of vehicle, surface and settings), else built and cached.
+    A cached file that cannot be read back intact (corrupt, truncated, see
+    :meth:`Manifold.load`) or holds other parameters is rebuilt and replaced,
+    with a warning."""
     settings = settings or BuildSettings()
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = folder / f"esm_{vehicle.name}_{surface.name}_{manifold_key(vehicle, surface, settings)}.npz"
     if path.is_file():
         try:
             m = Manifold.load(path)
+        except ConfigError as exc:
+            log.warning("cached ESM unreadable, rebuilding it: %s", exc)
+        else:
             if m.key == manifold_key(vehicle, surface, settings):
                 return m
-        except ConfigError:
-            log.warning("cached ESM %s unreadable; rebuilding", path)
+            log.warning("cached ESM %s holds other parameters; rebuilding it", path)
     m = build(vehicle, surface, settings)
     try:
         m.save(path)

@@ -6,7 +6,9 @@
 * ``1`` -- a solve ran but failed (the body returns :data:`EXIT_SOLVER_FAILED`);
 * ``2`` -- bad input: any :class:`esm.common.errors.EsmError` (a bad file,
   field or flag) becomes one ``prog: error: ...`` line on stderr, no traceback.
-  argparse uses the same code for bad flags.
+  argparse uses the same code for bad flags. So does an :class:`OSError`
+  that names a file (a read-only or full output folder, a folder where a
+  file should be): ``prog: error: FILE: cannot write or read it (REASON)``.
 
 Progress goes to stderr through :mod:`logging` (``prog: message``), set up
 here and removed afterwards, so the library code itself never configures
@@ -48,6 +50,11 @@ def run_cli(prog: str, body: Callable[[Sequence[str] | None], int], argv: Sequen
         return int(body(argv))
     except EsmError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        print(f"{prog}: error: {exc.filename}: cannot write or read it ({exc.strerror or exc})", file=sys.stderr)
         return EXIT_USER_ERROR
     finally:
         root.removeHandler(handler)

@@ -13,8 +13,11 @@ library is kept in ``$XDG_CACHE_HOME/sbmp/compiled`` (``~/.cache/sbmp/...``),
 named by a hash of the generated C source, the compiler command and the
 CasADi version. Anything in the function (the vehicle's and the surface's
 numbers are constants in the source) changes the hash, so a cached library is
-never stale. Without a C compiler, or if compiling fails, the virtual-machine
-function is returned and a warning is logged: slower, same results.
+never stale. Beside each library a ``.sha256`` file holds the hash of its
+bytes; a library that does not match it (damaged, truncated, or without the
+file) is compiled again, with a warning, before anything loads it. Without a
+C compiler, or if compiling fails, the virtual-machine function is returned
+and a warning is logged: slower, same results.
 
 A function of one dense vector in and one dense vector out also gets row
 loops in C: the function on every row of a batch, serially, or shared with
@@ -394,7 +397,10 @@ def compiled_library(name: str, source: str, cache_dir: str | Path | None = None
     folder = Path(cache_dir) if cache_dir is not None else default_compiled_dir()
     lib = folder / f"{name}_{digest}.so"
     if lib.exists():
-        return CompiledLibrary(lib, 0.0)
+        problem = _library_problem(lib)
+        if problem is None:
+            return CompiledLibrary(lib, 0.0)
+        log.warning("cached library %s %s; compiling it again", lib, problem)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -405,12 +411,38 @@ def compiled_library(name: str, source: str, cache_dir: str | Path | None = None
                                  capture_output=True, text=True)
             if run.returncode != 0:
                 raise OSError(run.stderr.strip()[-400:] or f"exit code {run.returncode}")
+            stamp = Path(tmp) / (lib.name + ".sha256")
+            stamp.write_text(_file_sha256(out) + "\n")
             os.replace(out, lib)                   # atomic: other processes see all or nothing
+            os.replace(stamp, _stamp_path(lib))
     except OSError as exc:
         return CompiledLibrary(None, 0.0, f"compile failed: {exc}")
     dt = time.perf_counter() - t0
     log.info("compiled %s in %.1f s -> %s", name, dt, lib)
     return CompiledLibrary(lib, dt)
+
+
+def _stamp_path(lib: Path) -> Path:
+    """The file beside a cached library that holds the SHA-256 of its bytes."""
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _library_problem(lib: Path) -> str | None:
+    """Why a cached library cannot be trusted (None if it matches its
+    ``.sha256`` file)."""
+    try:
+        stored = _stamp_path(lib).read_text().strip()
+    except OSError:
+        return "has no .sha256 file"
+    try:
+        actual = _file_sha256(lib)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    return None if actual == stored else "does not match its .sha256 file (damaged or truncated)"
 
 
 def compiled_function(fn: ca.Function, cache_dir: str | Path | None = None,

@@ -10,7 +10,9 @@ the planner once (and with ``--ocp`` solves the OCP from the same start).
 Writes ``DIR/results.csv`` row by row (a rerun with the same ``--out`` skips
 the rows already there), then ``DIR/summary.md`` and the pictures. Progress
 goes to stderr. Exit codes: 0 done, 1 done but some task raised (its row has
-status ``error``), 2 bad input (nothing run, nothing written).
+status ``error``), 2 bad input (nothing run, nothing written) or a results
+folder that cannot be written, 130 interrupted (Ctrl-C: ``results.csv``
+holds the rows done so far; the same command again resumes).
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
 from ocp.sweep.errors import SweepError
 
 PROG = "ocp.sweep"
+EXIT_INTERRUPTED = 130
 
 
 def _list(text: str) -> list[str]:
@@ -123,9 +126,17 @@ def _body(argv: Sequence[str] | None) -> int:
 
         return save_figures(rows, out)
 
-    outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
-                        retry_errors=args.retry_errors, figures=figures,
-                        on_progress=lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
+    try:
+        outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
+                            retry_errors=args.retry_errors, figures=figures,
+                            on_progress=lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
+    except KeyboardInterrupt:
+        from ocp.sweep.results import RESULTS_NAME, read_results
+
+        done = len(read_results(args.out / RESULTS_NAME))
+        print(f"{PROG}: interrupted; {args.out / RESULTS_NAME} holds {done} rows; run the same command again "
+              "to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
     speed = (f" (the tasks' own times add up to {_duration(outcome.task_wall_s)}, "
              f"{outcome.task_wall_s / outcome.wall_s:.2f} x that)" if outcome.ran and outcome.wall_s > 0 else "")
     print(f"{PROG}: {outcome.ran} tasks run ({outcome.skipped} already in {outcome.results_path}, "

@@ -106,9 +106,18 @@ def write_results(path: str | Path, rows: Iterable[Mapping[str, str]]) -> None:
     write_text(path, csv_text(rows))
 
 
+#: Prefix of the error of a row whose task never returned (its worker died,
+#: or the task function raised outside the task): not an answer, so a rerun
+#: runs such a task again, even without ``retry_errors``.
+WORKER_ERROR_PREFIX = "worker: "
+
+
 def is_done(row: Mapping[str, str], *, want_ocp: bool, retry_errors: bool) -> bool:
-    """True if a stored row answers its task: not an error row when errors
-    are retried, and with an OCP result when one is asked for."""
+    """True if a stored row answers its task: not a worker's error row
+    (:data:`WORKER_ERROR_PREFIX`), not an error row when errors are retried,
+    and with an OCP result when one is asked for."""
+    if row.get("status") == "error" and str(row.get("error") or "").startswith(WORKER_ERROR_PREFIX):
+        return False
     if retry_errors and (row.get("status") == "error" or row.get("ocp_status") == "error"):
         return False
     if want_ocp and row.get("status") != "error" and not row.get("ocp_status"):

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from ocp.sweep.errors import SweepError
-from ocp.sweep.results import (RESULTS_NAME, SUMMARY_NAME, is_done, read_results, row_key, to_cells,
-                               write_results, write_summary)
+from ocp.sweep.results import (RESULTS_NAME, SUMMARY_NAME, WORKER_ERROR_PREFIX, is_done, read_results, row_key,
+                               to_cells, write_results, write_summary)
 from ocp.sweep.tasks import SweepTask, _fmt_exc, error_row, run_task
 
 log = logging.getLogger(__name__)
@@ -98,8 +98,15 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
         task_fn: the task (default :func:`ocp.sweep.tasks.run_task`); it must be
             importable by the workers, take a task and return its row.
 
+    Every row is written to ``results.csv`` atomically as it arrives, so an
+    interrupted sweep (Ctrl-C, a killed process) leaves a valid file with the
+    rows done so far, and a rerun runs only the rest. A task whose worker
+    died gives an error row starting with ``worker:``; a rerun runs it again.
+
     Raises:
-        SweepError: a ``results.csv`` of another layout, a scheduler that cannot be reached.
+        SweepError: a ``results.csv`` of another layout, a results folder that
+            cannot be written (checked before any task runs; the files already
+            there are left as they were), a scheduler that cannot be reached.
     """
     out = Path(out_dir)
     results_path, summary_path = out / RESULTS_NAME, out / SUMMARY_NAME
@@ -116,7 +123,7 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
 
     wall, busy, errors, workers = 0.0, 0.0, 0, None
     if todo:
-        out.mkdir(parents=True, exist_ok=True)
+        _check_writable(out)
         t0 = time.perf_counter()
         done = 0
         with _cluster(client, scheduler, n_workers) as cl:
@@ -126,7 +133,11 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
             for task, row in _results(cl, todo, task_fn):
                 cells = to_cells(row)
                 stored[task.key()] = cells
-                write_results(results_path, rows_now())
+                try:
+                    write_results(results_path, rows_now())
+                except OSError as exc:
+                    raise SweepError(f"{results_path}: cannot write results ({exc.strerror or exc}); the "
+                                     f"rows written before are kept") from None
                 done += 1
                 errors += cells["status"] == "error"
                 busy += float(row.get("wall_s") or 0.0)
@@ -144,6 +155,22 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
                       if todo else None)
     return SweepOutcome(rows=rows, ran=len(todo), skipped=skipped, errors=errors, wall_s=wall, task_wall_s=busy,
                         workers=workers, results_path=results_path, summary_path=summary_path)
+
+
+def _check_writable(folder: Path) -> None:
+    """Create ``folder`` and write (then remove) a probe file in it.
+
+    Raises:
+        SweepError: the folder cannot be created or written.
+    """
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-probe", delete=True):
+            pass
+    except OSError as exc:
+        raise SweepError(f"{folder}: cannot write results there ({exc.strerror or exc})") from None
 
 
 class _cluster:
@@ -196,6 +223,6 @@ def _results(client: Any, tasks: Sequence[SweepTask], task_fn: Callable):
             row = dict(fut.result())
         except (Exception, asyncio.CancelledError) as exc:
             log.warning("task %s failed on its worker: %s", task.label(), exc)
-            row = error_row(task, "worker: " + _fmt_exc(exc))
+            row = error_row(task, WORKER_ERROR_PREFIX + _fmt_exc(exc))
         fut.release()
         yield task, row

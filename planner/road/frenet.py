@@ -17,7 +17,8 @@ tangent and the normal along which ``d`` is measured is perpendicular to it;
 from a lookup grid, then Newton steps on ``(p - c(s)) . c'(s) = 0``), so the
 round trip is exact to the Newton tolerance (about 1e-12 m in practice), far
 below the 1 mm the planner needs. The projection returns the nearest foot
-point; a hint only settles near-ties (see :meth:`Road.to_frenet`).
+point; a hint only settles near-ties and, where the road crosses itself,
+keeps a point on the hinted branch (see :meth:`Road.to_frenet`).
 
 An open road is extended by :data:`OPEN_EXTENSION_M` of straight road before
 its start and after its end (and beyond that, by a straight line without
@@ -151,6 +152,7 @@ class Road:
         self._stride_m = self._stride * float(hi.max())
         self._turn = float(self._thn[-1] - self._thn[0]) if self.closed else 0.0
         self._cxy = self._hermite_coefficients()
+        self._w_max = float(max(self._wln.max(), self._wrn.max()))
         self._kdtree = None
         self._grid = None
 
@@ -316,7 +318,9 @@ class Road:
             x0, y0 = self._xn.min() - band, self._yn.min() - band
             span_x, span_y = self._xn.max() + band - x0, self._yn.max() + band - y0
             cell = max(_GRID_CELL_M, math.sqrt(span_x * span_y / _GRID_MAX_CELLS))
-            nx, ny = int(span_x / cell) + 1, int(span_y / cell) + 1
+            # The offsets below reach a quarter cell beyond the band: two
+            # spare cells per axis keep every sampled cell inside the table.
+            nx, ny = int(span_x / cell) + 2, int(span_y / cell) + 2
             offs = np.arange(-band, band + 0.25 * cell, 0.5 * cell)
             px = self._xn[:, None] - offs * np.sin(self._thn)[:, None]
             py = self._yn[:, None] + offs * np.cos(self._thn)[:, None]
@@ -381,11 +385,12 @@ class Road:
         slack = np.maximum(_HINT_TIE_M, _HINT_TIE_SHARE * dist)
         # Every centreline point in the window is within half a stride (in s)
         # of a sampled node, so it is at least node_dist - stride / 2 away:
-        # Newton runs only where the hinted part of the road can be near.
-        maybe = node_dist <= dist + slack + 0.5 * self._stride_m
+        # Newton runs only where the hinted part of the road can be near, or
+        # where the point can be on the hinted part of the road.
+        near_tie = node_dist <= dist + slack + 0.5 * self._stride_m
         if not self.closed:
-            maybe |= (near == 0) | (near == self._n)          # the unbounded end straights
-        maybe = np.flatnonzero(maybe)
+            near_tie |= (near == 0) | (near == self._n)       # the unbounded end straights
+        maybe = np.flatnonzero(near_tie | (node_dist <= self._w_max + 0.5 * self._stride_m))
         if maybe.size == 0:
             return s, d
         xm, ym = x[maybe], y[maybe]
@@ -395,7 +400,15 @@ class Road:
         cx, cy = self.xy(s_h)
         off = np.hypot(xm - cx, ym - cy)
         slip = np.sqrt(np.maximum(off * off - d_h * d_h, 0.0))
-        tie = (off <= dist[maybe] + slack[maybe]) & (slip <= _HINT_FOOT_TOL_M)
+        # The hinted foot point wins a near-tie, and wherever the point lies on
+        # the hinted part of the road (only where the road overlaps itself:
+        # at the crossing of a figure-eight, both parts hold the point).
+        # (Where Newton from the hinted window found the global foot point
+        # again, the global answer stays as it was, to the last bit.)
+        on_hinted = (d_h <= self.w_left(s_h)) & (d_h >= -self.w_right(s_h))
+        elsewhere = np.abs(self.unwrap_progress(s_h, s[maybe]) - s[maybe]) > _HINT_FOOT_TOL_M
+        tie = (((off <= dist[maybe] + slack[maybe]) & near_tie[maybe]) | (on_hinted & elsewhere)) \
+            & (slip <= _HINT_FOOT_TOL_M)
         s[maybe[tie]], d[maybe[tie]] = s_h[tie], d_h[tie]
         return s, d
 
@@ -458,11 +471,13 @@ class Road:
         ``hint_window_m`` [m] (in s) from the hint, the nearest node within
         +/- ``hint_window_m`` of the hint gives a second foot point, which is
         returned instead when its distance exceeds the global one by at most
-        ``max(0.5 m, 5 %)`` of the global distance (and Newton really reached
-        the foot of the normal there). A hint never overrides a clearly
-        closer part of the road: a wrong hint can move a point only onto a
-        part of the track about as near as the nearest one. Where the hint
-        agrees with the nearest foot point, it costs nothing.
+        ``max(0.5 m, 5 %)`` of the global distance, or when the point lies on
+        the road there (within its widths; and Newton really reached the
+        foot of the normal there). A hint never overrides a clearly closer
+        part of the road unless the point is on the hinted part too, which
+        happens only where the road overlaps itself (the crossing of a
+        figure-eight): there the hint keeps the point on its own branch.
+        Where the hint agrees with the nearest foot point, it costs nothing.
 
         The Newton steps solve ``(p - c(s)) . c'(s) = 0`` on the same
         interpolant as :meth:`to_cartesian`, so ``to_frenet(to_cartesian(s,

@@ -216,15 +216,30 @@ def straight_road(length_m: float, width_m: float, name: str = "straight") -> Ro
                               width_left_m=0.5 * width_m, width_right_m=0.5 * width_m)
 
 
+def _check_text(path: Path) -> None:
+    """Raise a RoadError naming the line if the file is not UTF-8 text (the
+    YAML reader would fail with a decoding error of its own)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return                                            # the YAML reader says why
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise RoadError(f"{path}:{line}: not a text file (byte {exc.start} is not UTF-8)") from None
+
+
 def load_segment_yaml(path: str | Path) -> Road:
     """Read a segment track file (fields in the docstring of this module).
 
     Raises:
-        RoadError: unreadable file, bad YAML, bad or missing field, bad
-            segment, a closed track that does not close.
+        RoadError: unreadable file, not UTF-8 text, bad YAML, bad or missing
+            field, bad segment, a closed track that does not close.
     """
     path = Path(path)
     where = str(path)
+    _check_text(path)
     with road_errors():
         v = check_mapping(where, read_yaml_mapping(path), _TRACK_SCHEMA)
     if v["width_m"] is not None:

@@ -44,9 +44,12 @@ def read_tum_csv(path: str | Path) -> np.ndarray:
     width), or if fewer than 8 points remain."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8-sig")         # a byte-order mark is not part of the header
     except OSError as exc:
         raise RoadError(f"{path}: cannot read file ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        raise RoadError(f"{path}:{line}: not a text file (byte {exc.start} is not UTF-8)") from None
     rows = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
