@@ -39,3 +39,41 @@ def read_only(folder: Path, monkeypatch):
     monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
     monkeypatch.setattr(tempfile, "NamedTemporaryFile", named)
     yield
+
+
+class _FullFile:
+    """A file object on a full disk: every write fails with ENOSPC."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        os.close(self.fd)
+        return False
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@contextmanager
+def full_disk(folder: Path, monkeypatch):
+    """A results folder on a full disk: a file can be created there, but
+    writing into it fails with ENOSPC (as the kernel does when the disk
+    fills up during a write)."""
+    folder = Path(folder).resolve()
+    real_fdopen = os.fdopen
+
+    def fdopen(fd, *args, **kwargs):
+        try:
+            target = Path(os.readlink(f"/proc/self/fd/{fd}"))
+        except OSError:
+            target = None
+        if target is not None and target.is_relative_to(folder):
+            return _FullFile(fd)
+        return real_fdopen(fd, *args, **kwargs)
+
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    yield
