@@ -22,8 +22,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from esm.common.errors import ConfigError
-from esm.common.strict_yaml import (Field, check_mapping, check_value, field, read_yaml_mapping, resolve_base,
-                                    schema_of)
+from esm.common.strict_yaml import Field, check_mapping, check_value, field, load_layered, schema_of
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
@@ -417,41 +416,29 @@ def _check_section(where: str, data: Any, schema: dict[str, Field], complete: bo
     return {k: (_numbers(where, k, v, schema[k]) if schema[k].kind is list else v) for k, v in values.items()}
 
 
-def _resolve_base(path: Path, base: Any) -> Path:
-    """The file a ``base:`` entry of ``path`` names: a shipped config name
-    (``default``) or a path relative to ``path``'s folder
-    (:func:`esm.common.strict_yaml.resolve_base`)."""
-    return resolve_base(path, base, CONFIG_DIR, "planner config", BASE_KEY)
-
-
-def _load_sections(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, dict[str, Any]]:
-    """Checked values ``{section: {field: value}}`` of ``path`` over those of
-    its base chain (``chain``: the files that named it, for cycle errors)."""
-    here = path.resolve()
-    if here in chain:
-        loop = " -> ".join(str(p) for p in chain + (here,))
-        raise ConfigError(f"{path}: {BASE_KEY} cycle: {loop}")
-    data = dict(read_yaml_mapping(path))
-    has_base = BASE_KEY in data
-    base = data.pop(BASE_KEY, None)
+def _check_file(path: Path, data: dict[str, Any], complete: bool) -> dict[str, dict[str, Any]]:
+    """Checked sections ``{section: {field: value}}`` of one file of a base
+    chain (``data`` without its ``base:``; ``complete``: the file has no base,
+    so it must give every section and key)."""
     sections = PlannerConfig.sections()
     unknown = sorted(map(str, set(data) - set(sections)))
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {', '.join(unknown)}; allowed: "
                           f"{BASE_KEY}, {', '.join(sections)}")
-    if not has_base:
+    if complete:
         missing = [name for name in sections if name not in data]
         if missing:
             raise ConfigError(f"{path}: missing section(s) {', '.join(missing)} (a file without "
                               f"'{BASE_KEY}:' must give every section)")
-    own = {name: _check_section(f"{path} [{name}]", data[name], schema_of(cls), complete=not has_base)
-           for name, cls in sections.items() if name in data}
-    if not has_base:
-        return own
-    merged = _load_sections(_resolve_base(path, base), chain + (here,))
-    for name, values in own.items():
-        merged[name] = {**merged[name], **values}
-    return merged
+    return {name: _check_section(f"{path} [{name}]", data[name], schema_of(cls), complete=complete)
+            for name, cls in sections.items() if name in data}
+
+
+def _load_sections(path: Path) -> dict[str, dict[str, Any]]:
+    """Checked values ``{section: {field: value}}`` of ``path`` over those of
+    its base chain (:func:`esm.common.strict_yaml.load_layered`: a shipped
+    config name or a path relative to the file)."""
+    return load_layered(path, shipped_dir=CONFIG_DIR, kind="planner config", check=_check_file, base_key=BASE_KEY)
 
 
 def load_planner_config(path: str | Path | None = None) -> PlannerConfig:

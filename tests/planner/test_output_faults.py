@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
+
 from planner.__main__ import main
 from planner.config import load_planner_config
 from planner.drive import drive, start_state
@@ -15,34 +17,22 @@ from readonly import full_disk, read_only
 TRACK = "name: short\nwidth_m: 10.0\nclosed: false\nsegments:\n  - straight: {length_m: 25.0}\n"
 
 
-def test_read_only_output_folder(tmp_path, monkeypatch, capsys, manifold):
+@pytest.mark.parametrize("fault, cause", [(read_only, "Permission denied"), (full_disk, "No space left on device")],
+                         ids=["read_only", "full_disk"])
+def test_unwritable_output_folder(tmp_path, monkeypatch, capsys, manifold, fault, cause):
+    """A read-only folder, or one on a full disk: exit 2 with one error line
+    naming the folder and the cause, no temporary file left, the earlier
+    summary intact."""
     track = tmp_path / "short.yaml"
     track.write_text(TRACK)
     out = tmp_path / "out"
     out.mkdir()
     (out / "summary.json").write_text('{"status": "finished", "earlier": true}\n')
-    with read_only(out, monkeypatch):
+    with fault(out, monkeypatch):
         code = main(["drive", "--track", str(track), "--out", str(out)])
     err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
     assert code == 2 and len(err) == 1 and err[0].startswith("planner: error: ")
-    assert str(out) in err[0] and "Permission denied" in err[0]
-    assert (out / "summary.json").read_text() == '{"status": "finished", "earlier": true}\n'
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
-
-
-def test_output_folder_on_a_full_disk(tmp_path, monkeypatch, capsys, manifold):
-    """The disk fills up: exit 2 with one error line naming the folder and
-    the cause, no temporary file left, the earlier summary intact."""
-    track = tmp_path / "short.yaml"
-    track.write_text(TRACK)
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "summary.json").write_text('{"status": "finished", "earlier": true}\n')
-    with full_disk(out, monkeypatch):
-        code = main(["drive", "--track", str(track), "--out", str(out)])
-    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
-    assert code == 2 and len(err) == 1 and err[0].startswith("planner: error: ")
-    assert str(out) in err[0] and "No space left on device" in err[0]
+    assert str(out) in err[0] and cause in err[0]
     assert (out / "summary.json").read_text() == '{"status": "finished", "earlier": true}\n'
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
 
