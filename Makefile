@@ -27,7 +27,7 @@ test: setup
 # Random tracks (issue 22): FUZZ_EXAMPLES closed tracks (and a quarter as many
 # open roads and CSV laps), driven and judged; writes out/fuzz/record.json.
 FUZZ_EXAMPLES ?= 100
-FUZZ_WORKERS ?= 1
+FUZZ_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 fuzz: setup
 	$(BIN)/python -m planner.fuzz --closed $(FUZZ_EXAMPLES) --workers $(FUZZ_WORKERS) --out out/fuzz
 

@@ -76,8 +76,8 @@ def _line(i: int, n: int, kind: str, seed: int, o, bad: list[str]) -> str:
 def _body(argv: Sequence[str] | None) -> int:
     ap = argparse.ArgumentParser(prog=f"python -m {PROG}", description=__doc__.splitlines()[0])
     ap.add_argument("--closed", type=int, default=100, metavar="N", help="closed segment tracks (default 100)")
-    ap.add_argument("--open", type=int, default=None, metavar="N", help="open roads (default a quarter of --closed)")
-    ap.add_argument("--csv", type=int, default=None, metavar="N", help="CSV laps (default a quarter of --closed)")
+    ap.add_argument("--open", type=int, default=None, metavar="N", help="open roads (default 30 %% of --closed)")
+    ap.add_argument("--csv", type=int, default=None, metavar="N", help="CSV laps (default 30 %% of --closed)")
     ap.add_argument("--seed", type=int, default=0, help="first seed of each kind (default 0)")
     ap.add_argument("--small", action="store_true", help="shorter tracks (those of the test suite's drives)")
     ap.add_argument("--workers", type=int, default=1, metavar="N",
@@ -86,8 +86,8 @@ def _body(argv: Sequence[str] | None) -> int:
                     help="folder of record.json and failures/ (default out/fuzz)")
     args = ap.parse_args(argv)
     counts = {"closed": args.closed,
-              "open": args.open if args.open is not None else max(1, args.closed // 4),
-              "csv": args.csv if args.csv is not None else max(1, args.closed // 4)}
+              "open": args.open if args.open is not None else max(1, (3 * args.closed) // 10),
+              "csv": args.csv if args.csv is not None else max(1, (3 * args.closed) // 10)}
     for kind, n in counts.items():
         if n < 0:
             raise EsmError(f"--{kind} must be >= 0, got {n}")
