@@ -271,9 +271,10 @@ class TransientModel:
         Built for compact machine code: one RK4 step (with its Hermite
         samples) is an ``SX`` function of its own, called once per step
         from an ``MX`` function, and the summary of the samples is another.
-        The compiled library then holds each step's body once per ramp
-        weight instead of once per step, so the main thread's share of a
-        batch does not run with a cold instruction cache. Both functions
+        The compiled library then holds the step's body once (the time and
+        the ramps' rates are its inputs) instead of once per step, so the
+        main thread's share of a batch does not run with a cold instruction
+        cache. Both functions
         are built on the same steps, so the summary holds the rollout's
         numbers, bit for bit.
         """
