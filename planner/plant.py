@@ -264,6 +264,17 @@ def actuator_response(a0: np.ndarray, target: np.ndarray, t_s: np.ndarray, tau_s
     return np.where(size == 0.0, a0, out)
 
 
+def through_dead_time(buffer: deque, command: np.ndarray) -> np.ndarray:
+    """The command that acts from now when ``command`` is issued now: with
+    a dead time, the oldest one in ``buffer`` (its commands still travelling,
+    one per control step), which ``command`` joins; without one (an empty
+    buffer), ``command`` itself."""
+    if not buffer:
+        return command
+    buffer.append(command)
+    return buffer.popleft()
+
+
 def plant_step_function(vehicle: Vehicle, surface: Surface, step_s: float,
                         substeps: int = PLANT_SUBSTEPS) -> ca.Function:
     """CasADi function ``(x0 (6), U (2 x (2 substeps + 1))) -> x1 (6)``: the
@@ -317,12 +328,8 @@ class PlantSimulator:
     def issue(self, command: np.ndarray) -> np.ndarray:
         """Issue ``command`` (2,) now; return the command that acts from now
         (the one issued ``dead_time_s`` ago)."""
-        c = np.asarray(command, dtype=float).copy()
-        if self.delay:
-            self.buffer.append(c)
-            c = self.buffer.popleft()
-        self.acting = c
-        return c
+        self.acting = through_dead_time(self.buffer, np.asarray(command, dtype=float).copy())
+        return self.acting
 
     def applied(self) -> np.ndarray:
         """(2,) the applied inputs right after the acting command took over
@@ -355,4 +362,4 @@ class PlantSimulator:
 
 
 __all__ = ["DEFAULT_PLANT", "NoiseSigma", "PLANT_DIR", "PLANT_SCHEMA", "PLANT_SUBSTEPS", "Plant", "PlantSimulator",
-           "actuator_response", "dead_time_steps", "load_plant", "plant_step_function"]
+           "actuator_response", "dead_time_steps", "load_plant", "plant_step_function", "through_dead_time"]

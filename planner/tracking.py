@@ -75,7 +75,8 @@ from esm.model import InputIndex, StateIndex, casadi_state_derivative
 from esm.params import Surface, Vehicle
 from esm.simulate import rk4_step
 from planner.errors import PlannerError
-from planner.plant import Plant, PlantSimulator, actuator_response, dead_time_steps, plant_step_function
+from planner.plant import (Plant, PlantSimulator, actuator_response, dead_time_steps, plant_step_function,
+                           through_dead_time)
 
 log = logging.getLogger(__name__)
 
@@ -286,7 +287,7 @@ class TrackingController:
         """The command at sample ``k`` for the (measured) augmented state
         ``z``, saturated to the input box, and whether it was saturated."""
         e = z - gains.z_ref[k]
-        e[StateIndex.PSI] = (e[StateIndex.PSI] + math.pi) % (2.0 * math.pi) - math.pi
+        e[StateIndex.PSI] = wrap_angle(e[StateIndex.PSI])
         c = gains.c_ff[k] - gains.K[k] @ e
         sat = np.clip(c, self.u_lo, self.u_hi)
         return sat, bool(np.any(sat != c))
@@ -400,11 +401,7 @@ class TrackingExecutor:
         self._correct()
         z = np.concatenate([self.x_hat, self.a_est, *self.pending])
         c, sat = self.controller.command(self.gains, k, z)
-        if self.controller.delay:
-            self.pending.append(c)
-            self.acting = self.pending.popleft()
-        else:
-            self.acting = c
+        self.acting = through_dead_time(self.pending, c)
         self.log.step_ms.append(1e3 * (time.perf_counter() - t0) + self._carry_ms)
         self._carry_ms = 0.0
         self.log.saturated.append(sat)
@@ -432,7 +429,7 @@ class TrackingExecutor:
             self.x_hat = self.measured.copy()
             return
         nu = self.measured - self.x_hat
-        nu[StateIndex.PSI] = (nu[StateIndex.PSI] + math.pi) % (2.0 * math.pi) - math.pi
+        nu[StateIndex.PSI] = wrap_angle(nu[StateIndex.PSI])
         G = np.linalg.solve((self.P + np.diag(self._V)).T, self.P.T).T       # P (P + V)^-1
         self.x_hat = self.x_hat + G @ nu
         self.P = self.P - G @ self.P
@@ -498,11 +495,7 @@ class TrackingExecutor:
             a = U[-1]
             k = min(self.k_now + j + 1, n_ref - 1)
             c, _ = self.controller.command(self.gains, k, np.concatenate([x, a, *pending]))
-            if self.controller.delay:
-                pending.append(c)
-                acting = pending.popleft()
-            else:
-                acting = c
+            acting = through_dead_time(pending, c)
         return x
 
     def stats(self) -> dict[str, float]:
