@@ -31,6 +31,23 @@ FUZZ_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 fuzz: setup
 	$(BIN)/python -m planner.fuzz --closed $(FUZZ_EXAMPLES) --workers $(FUZZ_WORKERS) --out out/fuzz
 
+# Model mismatch sweep (README "Model mismatch sweep"): 3 circuits x 2 starts x
+# the plants below (the ideal and lagged references, then the mismatch plants of
+# planner/plants); over an hour on 2 cores. Writes out/sweep_mismatch; the same
+# command resumes.
+MISMATCH_PLANTS ?= ideal,lagged,mismatch_D_m15,mismatch_D_m10,mismatch_D_p10,mismatch_D_p15,mismatch_mass_p10,mismatch_inertia_m15,mismatch_inertia_p15,mismatch_lags_x2,mismatch_dead_time_100ms
+.PHONY: mismatch-sweep
+mismatch-sweep: setup
+	$(BIN)/python -m ocp.sweep --tracks mixed_circuit,../shared/data/tracks/sbmp_circuit.csv,../shared/data/tracks/Oschersleben.csv \
+		--starts 2 --straight-starts --plants $(MISMATCH_PLANTS) --out out/sweep_mismatch
+
+# The documentation site (docs/, mkdocs.yml): the docs extra, then a strict
+# build (any warning, e.g. a broken link or a missing API object, fails) into site/.
+.PHONY: docs
+docs: setup
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict --site-dir site
+
 bench: setup
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 

@@ -8,10 +8,15 @@ from pathlib import Path
 
 def scenario_parser(prog: str, description: str, out_default: str) -> argparse.ArgumentParser:
     """Parser with the options every scenario command shares: ``--track``,
-    ``--v0``, ``--N``, ``--out``, ``--config`` (OCP settings), ``--vehicle``
-    and ``--surface``."""
+    ``--obstacles``, ``--v0``, ``--N``, ``--out``, ``--config`` (OCP
+    settings), ``--vehicle``, ``--surface``, ``--guess``,
+    ``--max-wall-time``, and ``--export`` / ``--tum-heading``
+    (:func:`write_ocp_exports`)."""
     ap = argparse.ArgumentParser(prog=f"python -m {prog}", description=description)
     ap.add_argument("--track", required=True, help="shipped track name or a .yaml/.csv track file")
+    ap.add_argument("--obstacles", default=None, metavar="NAME|FILE",
+                    help="obstacle file (YAML with an 'obstacles:' list; or the name of a shipped one in "
+                         "tracks/obstacles/) added to the track's own obstacles (planner.road.load_road)")
     ap.add_argument("--v0", type=float, default=None, metavar="MPS",
                     help="start speed, m/s (default 12 on open tracks, 13 on closed)")
     ap.add_argument("--N", type=int, default=None, metavar="INT", help="OCP mesh intervals (default: chosen for accuracy, one interval per 0.25 s of the guessed lap)")
@@ -30,6 +35,9 @@ def scenario_parser(prog: str, description: str, out_default: str) -> argparse.A
     ap.add_argument("--max-wall-time", type=_positive_seconds, default=DEFAULT_MAX_WALL_TIME_S, metavar="S",
                     help=f"wall-clock limit of each Ipopt run, s (default {DEFAULT_MAX_WALL_TIME_S:g}); a solve "
                          "that reaches it ends with Maximum_WallTime_Exceeded and advice")
+    from planner.export import add_export_arguments
+
+    add_export_arguments(ap, "the OCP's optimal trajectory (only when Ipopt solved it)")
     return ap
 
 
@@ -64,9 +72,10 @@ def with_solve_flags(problem, guess: str | None, max_wall_time_s: float | None):
     return problem
 
 
-def planner_warm_start(problem, track: str, vehicle: str, surface: str):
+def planner_warm_start(problem, track: str, vehicle: str, surface: str, obstacles: str | None = None):
     """The planner's lap from the problem's start as a warm start
-    (``--guess planner``), or ``None`` (with a warning) if it does not finish."""
+    (``--guess planner``), or ``None`` (with a warning) if it does not finish.
+    ``obstacles``: the obstacle file of ``--obstacles`` (the drive sees the same road)."""
     import logging
 
     from planner.drive import drive_scenario
@@ -75,7 +84,7 @@ def planner_warm_start(problem, track: str, vehicle: str, surface: str):
     log.info("--guess planner: driving the planner from s0 = %.1f m for the OCP's first guess",
              problem.start.s_m)
     drive = drive_scenario(track, problem.start.v_mps, laps=1, s0_m=problem.start.s_m, vehicle=vehicle,
-                           surface=surface)
+                           surface=surface, obstacles=obstacles)
     if drive.status != "finished":
         log.warning("--guess planner: the planner ended '%s'; starting from the %s guess instead",
                     drive.status, problem.options.guess)
@@ -95,3 +104,28 @@ def with_car_and_surface(problem, vehicle: str, surface: str):
     from esm.params import load_surface, load_vehicle
 
     return dataclasses.replace(problem, vehicle=load_vehicle(vehicle), surface=load_surface(surface))
+
+
+def write_ocp_exports(out_dir: Path, result, road, args: argparse.Namespace, description: str) -> list[Path]:
+    """Write the exports of ``--export`` (:func:`planner.export.write_exports`)
+    of an OCP result's optimal trajectory into ``out_dir``; a failed solve
+    has no optimum, so it writes nothing and removes the export files an
+    earlier run left there. Returns the paths written.
+
+    Raises:
+        esm.common.errors.EsmError: the trajectory cannot be exported.
+    """
+    from esm.common.errors import EsmError
+    from planner.export import export_formats, export_paths, write_exports
+
+    formats = export_formats(args.export)
+    if not formats:
+        return []
+    if not result.success:
+        for path in export_paths(out_dir, formats):
+            path.unlink(missing_ok=True)
+        return []
+    try:
+        return write_exports(out_dir, result.trajectory, road, formats, args.tum_heading, description=description)
+    except ValueError as exc:
+        raise EsmError(f"--export: cannot export the optimal trajectory: {exc}") from None

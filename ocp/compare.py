@@ -138,6 +138,10 @@ class Comparison:
             "ocp_solve_time_s": o.solve_time_s,
             "ocp_max_abs_beta_rad": o.max_abs_beta_rad,
             "ocp_drift_time_share": o.trajectory.drift_time_share(DRIFT_THRESHOLD_RAD),
+            "obstacles": len(getattr(self.road, "obstacles", ()) or ()),
+            "planner_obstacle_clearance_m": _clearance(d),
+            "ocp_obstacle_clearance_m": _ocp_clearance(o),
+            "ocp_obstacles": list(o.obstacles),
             "mesh_study": self.study.to_dict(),
             "corner_rule": {"radius_max_m": corners_mod.RADIUS_MAX_M, "smooth_m": corners_mod.SMOOTH_M,
                             "merge_gap_m": corners_mod.MERGE_GAP_M, "min_turn_rad": corners_mod.MIN_TURN_RAD},
@@ -158,6 +162,7 @@ class Comparison:
                 "refine_fallbacks": dict(getattr(d, "refine_fallbacks", {})),
                 "planner_plan_time_median_ms": float(np.median(pt)) if pt.size else None,
                 "planner_plan_time_max_ms": float(np.max(pt)) if pt.size else None,
+                "planner_obstacle_clearance_m": _clearance(d),
                 "corners": rows, **corners_mod.time_lost_split(rows, self.planner_time_s, self.ocp_time_s)}
 
 
@@ -165,12 +170,25 @@ def _int_or_none(x: Any) -> int | None:
     return None if x is None else int(x)
 
 
+def _clearance(drive: Any) -> float | None:
+    """The drive's smallest exact distance from an obstacle [m] (None without obstacles)."""
+    c = getattr(drive, "obstacle_clearance_m", None)
+    return float(c) if c is not None and math.isfinite(c) else None
+
+
+def _ocp_clearance(res: OcpResult) -> float | None:
+    """The OCP's smallest exact distance from an obstacle, at and between its nodes [m] (None without)."""
+    if res.obstacle_clearance_m is None:
+        return None
+    return float(min(res.obstacle_clearance_m, res.obstacle_clearance_between_m))
+
+
 def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | None = None, *,
                    drive_fn: Callable[..., Any] | None = None, planner_config: str | Path | None = None,
                    settings: Any = None, study_factors: tuple[int, ...] = (1, 2, 4),
                    s0_m: float = 0.0, vehicle: str = "reference_car", surface: str = "gravel",
                    refine_config: str | Path | None = None, guess: str | None = None,
-                   max_wall_time_s: float | None = None) -> Comparison:
+                   max_wall_time_s: float | None = None, obstacles: str | Path | None = None) -> Comparison:
     """Drive the planner and solve the OCP on the scenario ``track``, both
     from arc length ``s0_m`` (on the centreline, heading along the road,
     beta = r = 0).
@@ -195,6 +213,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
             :mod:`ocp.guess`), 'planner' (the first drive's lap, if it
             finished), or ``None`` (the settings' ``options.guess``).
         max_wall_time_s: wall-clock limit of each Ipopt run, s (default: the settings').
+        obstacles: an obstacle sidecar file (or a shipped name) added to the
+            track's own obstacles, for both the planner and the OCP.
 
     Raises:
         esm.common.errors.EsmError: bad track, bad start, bad settings.
@@ -202,7 +222,7 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
     from ocp.cli import with_car_and_surface, with_solve_flags
 
     problem = with_car_and_surface(scenario(track, v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
-                                            s0_m=s0_m), vehicle, surface)
+                                            s0_m=s0_m, obstacles=obstacles), vehicle, surface)
     top = max(study_factors[-1], 1)
     if n_intervals is None and problem.n_intervals % top:
         problem = problem.with_mesh(top * -(-problem.n_intervals // top))   # reuse the solve in the study
@@ -211,6 +231,8 @@ def run_comparison(track: str, v0_mps: float | None = None, n_intervals: int | N
         from planner.drive import drive_scenario as drive_fn
     log.info("driving the planner on '%s' from s0 = %.1f m, v0 = %.1f m/s", problem.road.name, s0_m, v0)
     car = {} if (vehicle, surface) == ("reference_car", "gravel") else {"vehicle": vehicle, "surface": surface}
+    if obstacles is not None:
+        car["obstacles"] = obstacles
     drive = drive_fn(track, v0, laps=1, config_path=planner_config, s0_m=s0_m, **car)
     log.info("planner: %s, finish time %s s", drive.status,
              "–" if drive.finish_time_s is None else f"{drive.finish_time_s:.2f}")
@@ -260,7 +282,12 @@ def table_rows(comp: Comparison) -> list[tuple[str, str, str]]:
          "–"),
         ("share of driven time per primitive family", family_text(s["planner_family_time_share"]), "–"),
         ("OCP solve time (s)", "–", f"{s['ocp_solve_time_s']:.2f} ({s['ocp_iterations']} iterations, N = {s['ocp_N']})"),
-    ]
+    ] + ([("smallest distance from an obstacle (m; OCP: at and between its nodes, and the sides it passed them on)",
+           _fmt(s["planner_obstacle_clearance_m"]),
+           _fmt(s["ocp_obstacle_clearance_m"]) + (" (" + ", ".join(f"{o['obstacle']} {o['side']}"
+                                                                  for o in s["ocp_obstacles"]) + ")"
+                                                  if s["ocp_obstacles"] else ""))]
+         if s["obstacles"] else [])
 
 
 def family_text(share: dict[str, float]) -> str:

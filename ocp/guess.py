@@ -23,7 +23,12 @@ where Ipopt starts. The kinds (option ``guess``, or a warm start):
   ``v kappa_line``, and the heading ``xi = chi - beta`` (``chi`` the line's
   course relative to the road). The lateral offset is then moved, and the
   side-slip reduced where the road is too narrow, until every footprint
-  corner is inside the road at every station.
+  corner is inside the road at every station. On a road with obstacles the
+  line goes round them: the side of each is chosen from the line without
+  them (:func:`obstacle_sides`), then the line is solved again with its
+  offsets kept beside the obstacle's cross-sections, over the stations the
+  car's length covers, by half the car's width and
+  ``options.guess_line_margin_m``.
 * ``trajectory`` (:func:`trajectory_guess`): a given time-domain trajectory
   (a planner's drive, or another OCP solution) resampled in ``s``.
 """
@@ -32,7 +37,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import Callable
+from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -41,7 +46,9 @@ import scipy.sparse as sp
 from esm.limits import longitudinal_limits, sliding_brake_limit, traction_braking_passes
 from ocp.errors import OcpError
 from ocp.problem import NU, NX, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
+from planner.errors import RoadError
 from planner.road.footprint import corner_offsets
+from planner.road.obstacle_constraints import DiscCover, SideChoice, choose_sides, obstacle_cross_sections
 
 log = logging.getLogger(__name__)
 
@@ -211,6 +218,159 @@ def _sparse_dm(m: sp.spmatrix) -> ca.DM:
     return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data)
 
 
+def problem_obstacles(problem: OcpProblem) -> tuple:
+    """The obstacles of the problem's road (``road.obstacles``; none if the road has no such attribute)."""
+    return tuple(getattr(problem.road, "obstacles", ()) or ())
+
+
+#: Stations [m] beyond the problem's ends within which an obstacle still counts.
+_OBSTACLE_WINDOW_SLACK_M = 5.0
+
+
+def obstacles_in_window(problem: OcpProblem) -> list[int]:
+    """Indices of the road's obstacles whose station range meets the
+    problem's ``[start, end]`` (a closed road's ranges taken modulo its
+    length), widened by a few metres."""
+    obstacles = problem_obstacles(problem)
+    s0, s1, L = problem.start.s_m - _OBSTACLE_WINDOW_SLACK_M, problem.s_end_m + _OBSTACLE_WINDOW_SLACK_M, \
+        float(problem.road.length_m)
+    out = []
+    for k, o in enumerate(obstacles):
+        shifts = range(-1, 3) if problem.road.closed else (0,)
+        if any(o.s_lo_m + j * L <= s1 and o.s_hi_m + j * L >= s0 for j in shifts):
+            out.append(k)
+    return out
+
+
+def reference_offset(problem: OcpProblem, s_m: np.ndarray, d_m: np.ndarray):
+    """The lateral offset [m] of a path given at increasing problem stations
+    ``s_m`` (from the start, unwrapped), as a function of road stations (a
+    closed road's taken into ``[start, start + length)``); NaN off the path."""
+    s_m, d_m = np.asarray(s_m, dtype=float), np.asarray(d_m, dtype=float)
+    s0, L, closed = problem.start.s_m, float(problem.road.length_m), bool(problem.road.closed)
+
+    def at(sig: np.ndarray) -> np.ndarray:
+        sig = np.asarray(sig, dtype=float)
+        u = s0 + np.mod(sig - s0, L) if closed else sig
+        return np.interp(u, s_m, d_m, left=np.nan, right=np.nan)
+
+    return at
+
+
+def obstacle_sides(problem: OcpProblem, s_m: np.ndarray, d_m: np.ndarray) -> tuple[SideChoice, ...]:
+    """The side to pass each obstacle of the problem's window on
+    (:func:`obstacles_in_window`), from a reference path at stations
+    ``s_m`` with lateral offsets ``d_m`` [m]
+    (:func:`planner.road.obstacle_constraints.choose_sides`: the path's
+    side, the other if that leaves no room, an obstacle's own ``side`` key
+    before both).
+
+    Raises:
+        OcpError: an obstacle leaves the car no room on either side (or on its given side).
+    """
+    idx = obstacles_in_window(problem)
+    if not idx:
+        return ()
+    road = RoadOnMesh(problem.road, problem.options)
+    try:
+        veh, opts = problem.vehicle, problem.options
+        cover = DiscCover.of(veh.length_m, veh.width_m, opts.obstacle_discs)
+        return tuple(choose_sides(problem_obstacles(problem), road, reference_offset(problem, s_m, d_m), cover,
+                                  veh.length_m, opts.obstacle_margin_m, idx))
+    except RoadError as exc:
+        raise OcpError(f"road '{problem.road.name}' is blocked: {exc}") from None
+
+
+def guess_sides(problem: OcpProblem, guess: "Guess") -> tuple[SideChoice, ...]:
+    """:func:`obstacle_sides` with the guess's own path as the reference
+    (its lateral offset every 0.1 m)."""
+    if not obstacles_in_window(problem):
+        return ()
+    s = np.linspace(problem.start.s_m, problem.s_end_m,
+                    max(3, int(math.ceil(problem.length_m / 0.1)) + 1))
+    return obstacle_sides(problem, s, guess.states_at(s)[:, SpatialState.N])
+
+
+#: Half-length [m] of the cosine taper of :func:`detour_guess`'s lateral shift.
+_DETOUR_TAPER_M = 15.0
+#: Clearance [m] beyond half the car's width that :func:`detour_guess` keeps beside an obstacle.
+_DETOUR_CLEARANCE_M = 0.3
+
+
+def detour_guess(problem: OcpProblem, guess: "Guess", sides: Sequence[SideChoice]) -> "Guess":
+    """``guess`` moved sideways where it does not pass an obstacle on its
+    chosen side with room: wherever its lateral offset is short of the
+    obstacle's cross-sections (over the stations the car's length covers)
+    by half the car's width and :data:`_DETOUR_CLEARANCE_M`, by that
+    shortfall, tapered in and out over :data:`_DETOUR_TAPER_M` by a cosine
+    (the largest of the obstacles' shifts; the heading turned by the
+    shift's slope; kept on the road). The same guess when it needs no
+    shift (always without obstacles). A guess on the chosen side is already
+    a good start; one on the other side (a file's ``side``, or the room
+    rule) would leave Ipopt to cross the obstacle, which it cannot."""
+    if not sides:
+        return guess
+    p = problem
+    s = np.linspace(p.start.s_m, p.s_end_m, max(3, int(math.ceil(p.length_m / 0.25)) + 1))
+    x = guess.states_at(s)
+    n = x[:, SpatialState.N]
+    half = 0.5 * p.vehicle.width_m + _DETOUR_CLEARANCE_M
+    inf = np.full(len(s), np.inf)
+    shift = np.zeros(len(s))
+    for choice in sides:
+        lo, hi = _obstacle_line_bounds(p, s, [choice], half, -inf, inf)
+        short = np.maximum(lo - n, 0.0) if choice.side == "left" else np.minimum(hi - n, 0.0)
+        for k in np.flatnonzero(short):
+            w = np.abs(s - s[k]) / _DETOUR_TAPER_M
+            bump = short[k] * np.where(w < 1.0, 0.5 * (1.0 + np.cos(np.pi * np.minimum(w, 1.0))), 0.0)
+            shift = np.where(np.abs(bump) > np.abs(shift), bump, shift)
+    if not np.any(shift):
+        return guess
+    road = RoadOnMesh(p.road, p.options)
+    room = 0.5 * p.vehicle.width_m + _CORNER_CLEARANCE_M
+    shift[0] = 0.0
+    new = x.copy()
+    new[:, SpatialState.N] = np.clip(n + shift, -road.w_right(s) + room, road.w_left(s) - room)
+    new[0, SpatialState.N] = n[0]
+    new[:, SpatialState.XI] += np.arctan(np.gradient(new[:, SpatialState.N] - n, s))
+    log.info("first guess moved round the obstacles by up to %.2f m", float(np.max(np.abs(shift))))
+    return Guess(guess.kind, s, new, guess.inputs_at(s), guess.time_s)
+
+
+def _obstacle_line_bounds(problem: OcpProblem, s: np.ndarray, sides: Sequence[SideChoice], half_m: float,
+                          lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``lo, hi`` (m, at stations ``s``) of a line's lateral offset
+    tightened to keep ``half_m`` beside each obstacle on its side, at every
+    station within half the car's length (plus ``half_m``) of one of the
+    obstacle's cross-sections; never past the other bound (a line that
+    cannot pass keeps to the road)."""
+    obstacles = problem_obstacles(problem)
+    road = RoadOnMesh(problem.road, problem.options)
+    L, reach = float(problem.road.length_m), 0.5 * problem.vehicle.length_m + half_m
+    lo, hi = lo.copy(), hi.copy()
+    for choice in sides:
+        o = obstacles[choice.index]
+        fine = np.arange(o.s_lo_m, o.s_hi_m + 0.05, 0.05)
+        c_lo, c_hi = obstacle_cross_sections(o, road, fine)
+        has = np.isfinite(c_lo)
+        if not np.any(has):
+            continue
+        fine, c_lo, c_hi = fine[has], c_lo[has], c_hi[has]
+        shifts = range(-1, 3) if problem.road.closed else (0,)
+        for j in shifts:
+            near = np.abs(s[:, None] - (fine[None, :] + j * L)) <= reach          # (len(s), len(fine))
+            rows = np.flatnonzero(near.any(axis=1))
+            if not len(rows):
+                continue
+            if choice.side == "left":
+                need = np.max(np.where(near[rows], c_hi[None, :], -np.inf), axis=1) + half_m
+                lo[rows] = np.minimum(np.maximum(lo[rows], need), hi[rows])
+            else:
+                need = np.min(np.where(near[rows], c_lo[None, :], np.inf), axis=1) - half_m
+                hi[rows] = np.maximum(np.minimum(hi[rows], need), lo[rows])
+    return lo, hi
+
+
 def racing_line(problem: OcpProblem, ds_m: float | None = None,
                 margin_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A smooth line within the road from the start state: least squared
@@ -225,7 +385,11 @@ def racing_line(problem: OcpProblem, ds_m: float | None = None,
     term is ``rho dtheta^2``), into and out of it it straightens. Bounds:
     ``-w_right + m <= n_i <= w_left - m`` (``m`` = half the car's width plus
     ``options.guess_line_margin_m``) and the first two offsets at the start's
-    (so the line leaves along the road). A convex QP, solved by OSQP.
+    (so the line leaves along the road). A convex QP, solved by OSQP. On a
+    road with obstacles in the problem's window the line is solved twice:
+    without them, to choose their sides (:func:`obstacle_sides`), then with
+    its offsets kept ``m`` beside each on its side
+    (:func:`_obstacle_line_bounds`).
 
     Returns:
         ``(s_m, n_m)``: stations and lateral offsets, m.
@@ -251,6 +415,12 @@ def racing_line(problem: OcpProblem, ds_m: float | None = None,
                             "polish": True}})
     sol = qp(h=H, g=g, lbx=lo, ubx=hi)
     n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
+    if obstacles_in_window(p):
+        sides = obstacle_sides(p, s, n)
+        lo_o, hi_o = _obstacle_line_bounds(p, s, sides, half, lo, hi)
+        lo_o[:2] = hi_o[:2] = p.start.n_m
+        sol = qp(h=H, g=g, lbx=lo_o, ubx=hi_o)
+        n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo_o, hi_o)
     return s, n
 
 

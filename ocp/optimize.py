@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.errors import OcpError
-from ocp.guess import make_guess
+from ocp.guess import detour_guess, guess_sides, make_guess, problem_obstacles
 from ocp.problem import LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from ocp.result import MeshSolution, OcpResult
 from ocp.scenario import scenario, scenario_problem  # noqa: F401 (the entry points users call with solve)
@@ -99,13 +99,56 @@ def _extract(tr: Transcription, w: np.ndarray) -> tuple[MeshSolution, Any, float
         s_m=tr.s_nodes.copy(), t_s=t, n_m=x[:, S.N], xi_rad=x[:, S.XI], v_mps=x[:, S.V],
         beta_rad=x[:, S.BETA], r_radps=x[:, S.R], delta_rad=u[:, U.DELTA], lam=u[:, U.LAM],
         dt_s=dt_k, s_coll_m=tr.s_coll.copy(), Fzf_N=z[..., Z.FZF], Fzr_N=z[..., Z.FZR],
-        kappa_coll_1pm=tr.kappa_coll.copy())
+        kappa_coll_1pm=tr.kappa_coll.copy(), states_coll=blocks["xc"].copy())
     xs, ys = tr.road.to_cartesian(tr.s_nodes, mesh.n_m)
     psi = np.unwrap(tr.road.theta(tr.s_nodes) + mesh.xi_rad)
     traj = Trajectory(t_s=t, x_m=xs, y_m=ys, psi_rad=psi, v_mps=mesh.v_mps, beta_rad=mesh.beta_rad,
                       yaw_rate_radps=mesh.r_radps, delta_rad=np.append(mesh.delta_rad, mesh.delta_rad[-1]),
                       lam=np.append(mesh.lam, mesh.lam[-1]), s_m=tr.s_nodes.copy(), d_m=mesh.n_m)
     return mesh, traj, float(T[0]), float(J_rate[0])
+
+
+#: Points per mesh interval at which :func:`trajectory_clearance` checks a solution between its nodes.
+CLEARANCE_POINTS_PER_INTERVAL = 20
+
+
+def trajectory_clearance(problem: OcpProblem, s_m: np.ndarray, states: np.ndarray,
+                         obstacles: Sequence[Any] | None = None) -> np.ndarray:
+    """Exact distance [m] of the footprint from the obstacles
+    (:func:`planner.road.footprint_clearance`; default the road's) at
+    problem stations ``s_m`` with spatial states ``states`` (n, 5)
+    (``inf`` without obstacles)."""
+    from planner.road import footprint_clearance
+
+    road = RoadOnMesh(problem.road, problem.options)
+    S = SpatialState
+    x, y = road.to_cartesian(s_m, states[:, S.N])
+    psi = road.theta(s_m) + states[:, S.XI]
+    return footprint_clearance(problem_obstacles(problem) if obstacles is None else tuple(obstacles), x, y, psi,
+                               problem.vehicle.length_m, problem.vehicle.width_m)
+
+
+def _obstacle_report(problem: OcpProblem, tr: Transcription,
+                     mesh: MeshSolution) -> tuple[list, float | None, float | None]:
+    """The obstacles of the solve (as :attr:`OcpResult.obstacles`) and the
+    smallest clearance at the nodes and between them (None, None without
+    obstacle constraints)."""
+    if tr.obstacles is None:
+        return [], None, None
+    nodes = np.column_stack([mesh.n_m, mesh.xi_rad, mesh.v_mps, mesh.beta_rad, mesh.r_radps])
+    at_nodes = trajectory_clearance(problem, mesh.s_m, nodes)
+    s_fine, fine = mesh.resample(CLEARANCE_POINTS_PER_INTERVAL)
+    between = trajectory_clearance(problem, s_fine, fine)
+    obstacles = problem_obstacles(problem)
+    out = []
+    for c in tr.obstacles.sides:
+        o = obstacles[c.index]
+        row = {"obstacle": c.index + 1, "kind": o.kind, "label": o.label, "s_lo_m": float(o.s_lo_m),
+               "s_hi_m": float(o.s_hi_m)}
+        row.update({k: v for k, v in c.to_dict().items() if k != "index"})
+        row["clearance_m"] = float(np.min(trajectory_clearance(problem, s_fine, fine, (o,))))
+        out.append(row)
+    return out, float(np.min(at_nodes)), float(np.min(between))
 
 
 def solve(problem: OcpProblem, warm_start: Any = None, *, manifold: Any = None) -> OcpResult:
@@ -129,14 +172,20 @@ def solve(problem: OcpProblem, warm_start: Any = None, *, manifold: Any = None) 
             'profile' guess (default: :func:`esm.manifold.load_or_build`,
             from the cache or built).
 
+    On a road with obstacles (``road.obstacles``), the side to pass each one
+    on is chosen from the first guess (:func:`ocp.guess.guess_sides`), the
+    guess is moved round any obstacle it does not pass on that side with
+    room (:func:`ocp.guess.detour_guess`), and the result records the sides
+    and the solution's exact clearances (:attr:`OcpResult.obstacles`).
+
     Returns:
         :class:`OcpResult`; Ipopt failing is reported there
         (``success = False``, ``status``, ``min_time_s = None``, ``advice``),
         not raised.
 
     Raises:
-        OcpError: the problem is ill-posed (:func:`check_problem`), or the
-            warm start does not cover it.
+        OcpError: the problem is ill-posed (:func:`check_problem`), the
+            warm start does not cover it, or an obstacle leaves the car no room.
     """
     check_problem(problem)
     c = problem.options.continuation
@@ -236,8 +285,8 @@ def _dual_start(tr: Transcription, coarse: OcpResult) -> tuple[np.ndarray, np.nd
     midpoint, scaled by the ratio of the interval lengths (the constraints
     of an interval scale with its length); the node variables' bound
     multipliers are taken from the nearest coarse node."""
-    if coarse.lam_g is None or coarse.lam_x is None:
-        return None
+    if coarse.lam_g is None or coarse.lam_x is None or tr.obstacle_rows or coarse.obstacles:
+        return None                 # with obstacles the blocks differ between the meshes: primal start only
     s_c = np.asarray(coarse.mesh.s_m, dtype=float)
     Nc, N, d = len(s_c) - 1, tr.N, tr.d
     ng = tr.lbg.size // N
@@ -266,7 +315,12 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = 
                 manifold: Any = None) -> OcpResult:
     """One transcription and Ipopt run of ``problem`` (see :func:`solve`)."""
     t0 = time.perf_counter()
-    tr = transcribe(problem)
+    if isinstance(warm_start, OcpResult):
+        warm_start = warm_start.trajectory
+    guess = make_guess(problem, warm_start, manifold=manifold)
+    sides = guess_sides(problem, guess)
+    guess = detour_guess(problem, guess, sides)
+    tr = transcribe(problem, sides=sides)
     opts = _ipopt_options(problem)
     dual0 = _dual_start(tr, duals) if duals is not None else None
     if dual0 is not None:
@@ -278,9 +332,6 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = 
                              problem.options.progress_every_s)
         opts["iteration_callback"] = progress
     solver = ca.nlpsol("ocp", "ipopt", tr.nlp, {**opts, **tr.derivatives})
-    if isinstance(warm_start, OcpResult):
-        warm_start = warm_start.trajectory
-    guess = make_guess(problem, warm_start, manifold=manifold)
     w0 = tr.initial_point(guess)
     build_time = time.perf_counter() - t0
     own = f" (its own time {guess.time_s:.2f} s)" if math.isfinite(guess.time_s) else ""
@@ -306,6 +357,7 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = 
     status = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False)) and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     mesh, traj, T, J_rate = _extract(tr, w)
+    obstacles, clear_nodes, clear_between = _obstacle_report(problem, tr, mesh)
     resolved = problem.to_dict()
     resolved["mesh_s_m"] = tr.s_nodes.tolist()
     resolved["ipopt_resolved"] = {k: v for k, v in opts.items() if k != "iteration_callback"}
@@ -314,7 +366,11 @@ def _solve_mesh(problem: OcpProblem, warm_start: Any, duals: OcpResult | None = 
                        solve_time_s=solve_time, build_time_s=build_time,
                        min_time_s=T if success else None, last_iterate_time_s=T, rate_penalty_s=J_rate,
                        trajectory=traj, mesh=mesh, problem=resolved, w_opt=w, guess=guess.kind,
-                       guess_time_s=float(guess.time_s), lam_g=lam_g, lam_x=lam_x)
+                       guess_time_s=float(guess.time_s), lam_g=lam_g, lam_x=lam_x, obstacles=obstacles,
+                       obstacle_clearance_m=clear_nodes, obstacle_clearance_between_m=clear_between)
+    if success and clear_nodes is not None:
+        log.info("OCP '%s': smallest obstacle clearance %.3f m at the nodes, %.3f m between them",
+                 problem.road.name, clear_nodes, clear_between)
     if success:
         log.info("OCP '%s': %s after %d iterations in %.2f s; time %.4f s",
                  problem.road.name, status, result.iterations, solve_time, T)

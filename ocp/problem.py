@@ -141,7 +141,8 @@ class OcpOptions:
     Attributes (see each field's doc): collocation scheme and degree, the
     road evaluation, curvature-break snapping, the bound on the course angle
     ``xi + beta``, the mesh rule, the mesh continuation, the first guess
-    and its parameters, the BLAS threads and the progress log.
+    and its parameters, the BLAS threads, the progress log and the
+    obstacle constraints (only on a road with obstacles).
     """
 
     scheme: str = field(str, required=False, default="radau", choices=("radau", "legendre"),
@@ -196,6 +197,15 @@ class OcpOptions:
     progress_every_s: float = field(float, "s", required=False, default=5.0, low=0.0,
                                     doc="log the iteration, objective, infeasibility and elapsed time at "
                                         "most this often during a solve (0: never)")
+    obstacle_discs: int = field(int, required=False, default=5, low=1, high=16,
+                                doc="discs on the body axis whose union covers the footprint in the obstacle "
+                                    "constraints (planner.road.obstacle_constraints)")
+    obstacle_margin_m: float = field(float, "m", required=False, default=0.05, low=0.0,
+                                     doc="clearance the footprint keeps from every obstacle, beyond the "
+                                         "between-point inflation")
+    obstacle_step_m: float = field(float, "m", required=False, default=0.25, positive=True,
+                                   doc="largest station step between the points of an interval where the "
+                                       "obstacle constraints are evaluated (only intervals near an obstacle)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,6 +41,8 @@ class MeshSolution:
         s_coll_m: arc lengths of the collocation points, m.
         Fzf_N, Fzr_N: axle loads at the collocation points, N.
         kappa_coll_1pm: road curvature at the collocation points, 1/m.
+        states_coll: (N, d, 5) states at the collocation points (physical,
+            ordered as :class:`ocp.problem.SpatialState`), or None.
     """
 
     s_m: np.ndarray
@@ -57,6 +59,34 @@ class MeshSolution:
     Fzf_N: np.ndarray
     Fzr_N: np.ndarray
     kappa_coll_1pm: np.ndarray
+    states_coll: np.ndarray | None = None
+
+    def resample(self, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+        """The solution's state polynomials at ``per_interval`` equal steps
+        of every interval (the nodes included): ``(s_m (n,), states (n, 5))``,
+        states ordered as :class:`ocp.problem.SpatialState`. Each interval's
+        polynomial interpolates its start node and its collocation points
+        (the collocation solution itself, between the nodes).
+
+        Raises:
+            ValueError: the solution has no collocation states.
+        """
+        if self.states_coll is None:
+            raise ValueError("this solution has no collocation states to resample")
+        x = np.column_stack([self.n_m, self.xi_rad, self.v_mps, self.beta_rad, self.r_radps])
+        h = np.diff(self.s_m)
+        tau = (self.s_coll_m[0] - self.s_m[0]) / h[0]
+        pts = np.concatenate([[0.0], tau])
+        q = np.arange(per_interval) / per_interval
+        basis = np.ones((len(q), len(pts)))
+        for r in range(len(pts)):
+            for m in range(len(pts)):
+                if m != r:
+                    basis[:, r] *= (q - pts[m]) / (pts[r] - pts[m])
+        support = np.concatenate([x[:-1, None, :], self.states_coll], axis=1)     # (N, d+1, 5)
+        states = np.einsum("qr,krj->kqj", basis, support).reshape(-1, x.shape[1])
+        s = (self.s_m[:-1, None] + h[:, None] * q[None, :]).ravel()
+        return np.append(s, self.s_m[-1]), np.vstack([states, x[-1:]])
 
     def to_csv_text(self) -> str:
         """The node table as CSV text (:data:`MESH_COLUMNS`)."""
@@ -139,6 +169,17 @@ class OcpResult:
             (``nan`` if unknown).
         lam_g: constraint multipliers of the last iterate (for warm starts).
         lam_x: bound multipliers of the last iterate (for warm starts).
+        obstacles: the road's obstacles in the problem's window, JSON-ready:
+            number (from 1), kind, label, station range [m], the side the
+            solve passed it on and why (:func:`ocp.guess.guess_sides`), and
+            the solution's exact clearance from it [m] (empty without
+            obstacles).
+        obstacle_clearance_m: smallest exact distance [m] of the footprint
+            from any obstacle at the trajectory's samples (the mesh nodes;
+            :func:`planner.road.footprint_clearance`); None without obstacles.
+        obstacle_clearance_between_m: the same over the state polynomials
+            resampled at 20 points per interval (between the nodes); None
+            without obstacles.
     """
 
     status: str
@@ -159,6 +200,9 @@ class OcpResult:
     guess_time_s: float = float("nan")
     lam_g: np.ndarray = dataclasses.field(repr=False, default=None)
     lam_x: np.ndarray = dataclasses.field(repr=False, default=None)
+    obstacles: list = dataclasses.field(default_factory=list)
+    obstacle_clearance_m: float | None = None
+    obstacle_clearance_between_m: float | None = None
 
     @property
     def advice(self) -> str:
@@ -197,6 +241,11 @@ class OcpResult:
             "min_v_mps": float(np.min(self.mesh.v_mps)),
             "s_start_m": float(self.mesh.s_m[0]),
             "s_end_m": float(self.mesh.s_m[-1]),
+            "obstacles": list(self.obstacles),
+            "obstacle_clearance_m": self.obstacle_clearance_m,
+            "obstacle_clearance_between_m": self.obstacle_clearance_between_m,
+            "obstacle_free": (None if self.obstacle_clearance_m is None else
+                              bool(min(self.obstacle_clearance_m, self.obstacle_clearance_between_m) > 0.0)),
         }
 
 

@@ -56,19 +56,22 @@ def scenario_problem(road: RoadLike, *, v0_mps: float | None = None, n_intervals
 
 
 def scenario(track: str, *, v0_mps: float | None = None, n_intervals: int | None = None,
-             d0_m: float = 0.0, settings: OcpSettings | None = None, s0_m: float = 0.0) -> OcpProblem:
-    """The reference-scenario problem on a track (shipped name or file).
+             d0_m: float = 0.0, settings: OcpSettings | None = None, s0_m: float = 0.0,
+             obstacles: str | Path | None = None) -> OcpProblem:
+    """The reference-scenario problem on a track (shipped name or file),
+    with the obstacles of a sidecar file ``obstacles`` (a path or a shipped
+    name) added to the track's own (:func:`planner.road.load_road`).
 
     Start at ``s = s0_m`` (default 0), lateral offset ``d0_m`` (0: the centreline), heading
     along the road, ``beta = r = 0``, speed ``v0_mps`` (default 12 m/s open,
     13 m/s closed); end at the finish line, or after one lap of a closed track.
 
     Raises:
-        planner.errors.RoadError: unknown or malformed track.
+        planner.errors.RoadError: unknown or malformed track or obstacle file.
     """
     from planner.road import load_road
 
-    problem = scenario_problem(load_road(track), v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
+    problem = scenario_problem(load_road(track, obstacles=obstacles), v0_mps=v0_mps, n_intervals=n_intervals, settings=settings,
                                s0_m=s0_m)
     if d0_m:
         problem = dataclasses.replace(problem, start=dataclasses.replace(problem.start, n_m=float(d0_m)))

@@ -25,6 +25,23 @@ circle* of the road at the CoG's ``s``
 circular arcs, approximate only where the curvature changes within the car's
 half-length).
 
+Obstacles (only on a road with ``road.obstacles``; :func:`_obstacle_blocks`,
+with the constraint builder of :mod:`planner.road.obstacle_constraints`,
+shared with the planner's refinement): every interval whose road patch
+comes within reach of an obstacle's convex piece gets a block of rows for
+that pair. The interval's state polynomial is evaluated at ``M + 1``
+equally spaced points (``M`` such that their station step is at most
+``options.obstacle_step_m``; the pose there is exact, at a fixed station),
+and at each of them every disc of the footprint's disc cover keeps
+``rho + delta + margin`` from the piece, ``delta`` the between-point
+inflation of the disc's chords to its neighbours, so the car clears the
+piece between the points too. The same points carry the side: where the
+piece has a cross-section at a point's station, ``n >= d_hi`` (passed on
+the left) or ``n <= d_lo`` (on the right); the side of each obstacle is
+given to :func:`transcribe` (chosen from the first guess by
+:func:`ocp.guess.guess_sides`). These blocks are mapped and scattered like
+the intervals', their rows after all of the intervals'.
+
 Curvature and widths enter at the collocation points only, whose ``s`` are
 fixed by the mesh, so they are numbers evaluated from the road (exactly,
 or from CasADi linear interpolants of ``road.sample``; option ``road_eval``).
@@ -62,10 +79,12 @@ import numpy as np
 from esm.common.sparse_assembly import ccs_union as _ccs, scatter_matrix as _scatter
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
-from ocp.guess import Guess
+from ocp.guess import Guess, obstacle_sides, problem_obstacles
 from ocp.mesh import mesh_nodes
 from ocp.problem import NU, NX, NZ, LoadIndex, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from planner.road.footprint import corner_offsets
+from planner.road.obstacle_constraints import (DiscCover, SideChoice, clearance_rows, cross_sections,
+                                               piece_parameters, piece_size, piece_vertex_count, road_frames)
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +93,11 @@ log = logging.getLogger(__name__)
 _INSIDE = 1e-7
 #: Footprint corners per collocation point.
 NCORNER = 4
+#: Slack [m] beyond the disc cover's reach and the margin within which an
+#: interval's road patch counts as near an obstacle's piece (bounding circle).
+_NEAR_SLACK_M = 1.0
+#: Station step [m] of the near test along an interval.
+_NEAR_STEP_M = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,7 +213,8 @@ class Transcription:
     states (NX, N*d) | inputs (NU, N) [| loads (NZ, N*d) with algebraic
     loads], each block stored column by column. Use :meth:`pack` /
     :meth:`unpack` rather than indices. Constraints are stored interval by
-    interval (``ng_interval`` each).
+    interval (``ng_interval`` each), then the rows of the obstacle blocks
+    (:attr:`obstacles`), if any.
     """
 
     problem: OcpProblem
@@ -211,6 +236,12 @@ class Transcription:
     lbg: np.ndarray
     ubg: np.ndarray
     outputs: ca.Function          # w -> (T_s, dt_k_s, J_rate_s, dt_ds_spm, loads_N)
+    obstacles: "ObstacleRows | None" = None     # the obstacle blocks (None without obstacles near)
+
+    @property
+    def obstacle_rows(self) -> int:
+        """Constraint rows of the obstacle blocks (after the intervals')."""
+        return 0 if self.obstacles is None else self.obstacles.rows
 
     @property
     def N(self) -> int:
@@ -378,8 +409,175 @@ def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray,
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
-def transcribe(problem: OcpProblem) -> Transcription:
-    """Build the collocation NLP of ``problem`` (module doc: assembly)."""
+@dataclasses.dataclass(frozen=True)
+class ObstacleRows:
+    """The obstacle constraints of a transcription.
+
+    Attributes:
+        sides: the side of each obstacle in the problem's window
+            (:class:`planner.road.obstacle_constraints.SideChoice`).
+        cover: the footprint's disc cover.
+        margin_m: clearance kept beyond the inflation [m].
+        points: evaluation points per interval (``M + 1``, the ends included).
+        pairs: (interval, obstacle index) of every block, in row order.
+        rows: constraint rows of all the blocks.
+    """
+
+    sides: tuple[SideChoice, ...]
+    cover: DiscCover
+    margin_m: float
+    points: int
+    pairs: tuple[tuple[int, int], ...]
+    rows: int
+
+    def side_of(self, index: int) -> str | None:
+        """The side of obstacle ``index`` (None if it has no side: out of the window)."""
+        return next((c.side for c in self.sides if c.index == index), None)
+
+
+def _lagrange_at(coll: Collocation, tau: np.ndarray) -> np.ndarray:
+    """(len(tau), d+1) values at ``tau`` of the Lagrange basis on the
+    interval's points ``[0, tau_1 .. tau_d]`` (the state polynomial)."""
+    pts = np.concatenate([[0.0], coll.tau])
+    out = np.ones((len(tau), len(pts)))
+    for r in range(len(pts)):
+        for m in range(len(pts)):
+            if m != r:
+                out[:, r] *= (tau - pts[m]) / (pts[r] - pts[m])
+    return out
+
+
+def _near_pairs(problem: OcpProblem, road: RoadOnMesh, s_nodes: np.ndarray, pieces, reach_m: float) -> list:
+    """(interval, piece number) pairs whose road patch (the CoG's stations of
+    the interval, the road's full width) comes within ``reach_m`` of the
+    piece's bounding circle (sampled every :data:`_NEAR_STEP_M`, plus that step)."""
+    N = len(s_nodes) - 1
+    counts = np.maximum(1, np.ceil(np.diff(s_nodes) / _NEAR_STEP_M).astype(int))
+    s = np.concatenate([s_nodes[k] + (s_nodes[k + 1] - s_nodes[k]) * np.arange(c + 1) / c
+                        for k, c in enumerate(counts)])
+    owner = np.concatenate([np.full(c + 1, k) for k, c in enumerate(counts)])
+    cx, cy, nx, ny = road_frames(road, s)
+    wl, wr = road.w_left(s), road.w_right(s)
+    out = []
+    for j, (_, piece) in enumerate(pieces):
+        qx, qy = piece.centre[0] - cx, piece.centre[1] - cy
+        t = np.clip(qx * nx + qy * ny, -wr, wl)
+        gap = np.hypot(qx - t * nx, qy - t * ny) - piece.bound_m
+        near = np.zeros(N, dtype=bool)
+        near[owner[gap <= reach_m + _NEAR_STEP_M]] = True
+        out += [(int(k), j) for k in np.flatnonzero(near)]
+    return sorted(out)
+
+
+def _obstacle_function(problem: OcpProblem, coll: Collocation, x_scale: np.ndarray, cover: DiscCover,
+                       lagrange: np.ndarray, n_vertices: int) -> dict:
+    """SX functions of one (interval, piece) block: local variables ``v`` =
+    the interval's scaled states ``[x_k, xc_k1 .. xc_kd]``, parameters ``p`` =
+    the road frame ``(cx, cy, nx, ny)`` at each of the ``M + 1`` points, then
+    the piece (:func:`planner.road.obstacle_constraints.piece_parameters`).
+    Rows: the lateral offset ``n`` [m] at each point (the side bounds), then
+    :func:`planner.road.obstacle_constraints.clearance_rows` of the poses."""
+    d = len(coll.tau)
+    n_pts = lagrange.shape[0]
+    v = ca.SX.sym("v", NX * (d + 1))
+    p = ca.SX.sym("p", 4 * n_pts + piece_size(n_vertices))
+    xs = ca.DM(x_scale)
+    X = [v[r * NX:(r + 1) * NX] * xs for r in range(d + 1)]
+    S = SpatialState
+    offsets, poses = [], []
+    for m in range(n_pts):
+        n = sum(float(lagrange[m, r]) * X[r][S.N] for r in range(d + 1))
+        xi = sum(float(lagrange[m, r]) * X[r][S.XI] for r in range(d + 1))
+        cx, cy, nx, ny = p[4 * m], p[4 * m + 1], p[4 * m + 2], p[4 * m + 3]
+        cxi, sxi = ca.cos(xi), ca.sin(xi)
+        # the road's tangent is (ny, -nx); the heading is the road's turned by xi
+        poses.append((cx + n * nx, cy + n * ny, ny * cxi + nx * sxi, -nx * cxi + ny * sxi))
+        offsets.append(n)
+    g = ca.vertcat(*offsets, *clearance_rows(poses, cover, p[4 * n_pts:], n_vertices))
+    lam = ca.SX.sym("lam", g.numel())
+    jac = ca.jacobian(g, v)
+    hess = ca.triu(ca.hessian(ca.dot(lam, g), v)[0])
+    return {"g": ca.Function("ocp_obstacle", [v, p], [g]),
+            "jac": ca.Function("ocp_obstacle_jac", [v, p], [ca.vertcat(*jac.nonzeros())]),
+            "jac_sp": jac.sparsity(),
+            "hess": ca.Function("ocp_obstacle_hess", [v, p, lam], [ca.vertcat(*hess.nonzeros())]),
+            "hess_sp": hess.sparsity(), "ng": g.numel()}
+
+
+def _obstacle_blocks(problem: OcpProblem, road: RoadOnMesh, coll: Collocation, s_nodes: np.ndarray,
+                     x_scale: np.ndarray, var_index: np.ndarray,
+                     sides: tuple[SideChoice, ...] | None) -> tuple[list[dict], ObstacleRows | None]:
+    """The obstacle blocks (module doc), grouped by the pieces' vertex
+    count: each a dict of its functions (:func:`_obstacle_function`), the
+    global positions ``idx`` (nv, P) of its pairs' variables, their
+    parameters ``par`` (np, P) and row bounds ``lo``, ``hi`` (P, ng).
+    ``sides``: the side of each obstacle (default: from the centreline,
+    :func:`ocp.guess.obstacle_sides`). ``([], None)`` without obstacles near
+    the problem's mesh."""
+    obstacles = problem_obstacles(problem)
+    if not obstacles:
+        return [], None
+    opts, veh = problem.options, problem.vehicle
+    cover = DiscCover.of(veh.length_m, veh.width_m, opts.obstacle_discs)
+    pieces = [(k, piece) for k, o in enumerate(obstacles) for piece in o.pieces()]
+    pairs = _near_pairs(problem, road, s_nodes, pieces, cover.reach_m + opts.obstacle_margin_m + _NEAR_SLACK_M)
+    if not pairs:
+        return [], None
+    if sides is None:
+        sides = obstacle_sides(problem, np.array([problem.start.s_m, problem.s_end_m]), np.zeros(2))
+    side = {c.index: c.side for c in sides}
+    h = np.diff(s_nodes)
+    M = max(1, int(math.ceil(float(np.max(h[[k for k, _ in pairs]])) / opts.obstacle_step_m - 1e-9)))
+    tau = np.arange(M + 1) / M
+    lagrange = _lagrange_at(coll, tau)
+    d = len(coll.tau)
+    blocks, order = [], []
+    for V in sorted({piece_vertex_count(piece) for _, piece in pieces}):
+        group = [(k, j) for k, j in pairs if piece_vertex_count(pieces[j][1]) == V]
+        if not group:
+            continue
+        fn = _obstacle_function(problem, coll, x_scale, cover, lagrange, V)
+        ks = np.array([k for k, _ in group])
+        s_pts = s_nodes[ks][:, None] + h[ks][:, None] * tau[None, :]          # (P, M+1)
+        cx, cy, nx, ny = road_frames(road, s_pts)
+        frames = np.stack([cx, cy, nx, ny], axis=-1).reshape(len(group), -1)   # (P, 4 (M+1))
+        par = np.hstack([frames, np.array([piece_parameters(pieces[j][1], V) for _, j in group])])
+        lo = np.full((len(group), fn["ng"]), opts.obstacle_margin_m)
+        hi = np.full((len(group), fn["ng"]), np.inf)
+        lo[:, :M + 1] = -np.inf
+        wl, wr = road.w_left(s_pts), road.w_right(s_pts)
+        for row, (k, j) in enumerate(group):
+            which = side.get(pieces[j][0])
+            if which is None:
+                continue
+            c_lo, c_hi = cross_sections(pieces[j][1], cx[row], cy[row], nx[row], ny[row], -wr[row] - 2.0,
+                                        wl[row] + 2.0)
+            has = np.isfinite(c_lo)
+            if which == "left":
+                lo[row, :M + 1][has] = c_hi[has]
+            else:
+                hi[row, :M + 1][has] = c_lo[has]
+        blocks.append({"fn": fn, "idx": var_index[:NX * (d + 1), ks], "par": ca.DM(par.T), "lo": lo, "hi": hi})
+        order += [(int(k), int(pieces[j][0])) for k, j in group]
+    rows = sum(b["lo"].size for b in blocks)
+    info = ObstacleRows(sides=tuple(sides), cover=cover, margin_m=float(opts.obstacle_margin_m), points=M + 1,
+                        pairs=tuple(order), rows=int(rows))
+    log.info("obstacles: %d (interval, piece) blocks of %d points, %d rows; sides %s", len(order), M + 1, rows,
+             ", ".join(f"{c.index + 1} {c.side} ({c.source})" for c in sides) or "none")
+    return blocks, info
+
+
+def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None) -> Transcription:
+    """Build the collocation NLP of ``problem`` (module doc: assembly).
+
+    Args:
+        sides: the side to pass each obstacle of the road on
+            (:func:`ocp.guess.guess_sides`); default: the centreline's
+            (:func:`ocp.guess.obstacle_sides`). Unused without obstacles.
+
+    Raises:
+        OcpError: a road narrower than the car; an obstacle that leaves no room.
+    """
     veh = problem.vehicle
     opts = problem.options
     algebraic = opts.loads == "algebraic"
@@ -417,6 +615,12 @@ def transcribe(problem: OcpProblem) -> Transcription:
     G, DT = fn["interval"].map(N)(V, P)
     g = ca.vec(G)
     T = ca.sum2(DT)
+    blocks, obstacle_info = _obstacle_blocks(problem, road, coll, s_nodes, x_scale, idx, sides)
+    for b in blocks:
+        b["V"] = ca.reshape(w[b["idx"].T.ravel().tolist()], b["idx"].shape[0], b["idx"].shape[1])
+    if blocks:
+        g = ca.vertcat(g, *[ca.vec(b["fn"]["g"].map(b["idx"].shape[1])(b["V"], b["par"])) for b in blocks])
+    ng_obs = sum(b["lo"].size for b in blocks)
 
     # input-rate penalty, J_rate = 1/2 w' H_rate w
     u_off = NX * (N + 1) + NX * N * d
@@ -444,8 +648,17 @@ def transcribe(problem: OcpProblem) -> Transcription:
     k = np.repeat(np.arange(N), len(jr))
     rows_g = k * ng + np.tile(jr, N)
     cols_g = idx[np.tile(jc, N), k]
-    jac_sp, jac_pos, jac_nnz = _ccs(ng * N, nw, rows_g, cols_g)
     JV = ca.vec(fn["jac"].map(N)(V, P))
+    row0 = ng * N
+    for b in blocks:                                     # obstacle blocks: rows after the intervals'
+        br, bc = (np.asarray(a) for a in b["fn"]["jac_sp"].get_triplet())
+        nb, ngb = b["idx"].shape[1], b["fn"]["ng"]
+        kb = np.repeat(np.arange(nb), len(br))
+        rows_g = np.concatenate([rows_g, row0 + kb * ngb + np.tile(br, nb)])
+        cols_g = np.concatenate([cols_g, b["idx"][np.tile(bc, nb), kb]])
+        JV = ca.vertcat(JV, ca.vec(b["fn"]["jac"].map(nb)(b["V"], b["par"])))
+        row0 += nb * ngb
+    jac_sp, jac_pos, jac_nnz = _ccs(ng * N + ng_obs, nw, rows_g, cols_g)
     order = np.empty(jac_nnz, dtype=int)
     order[jac_pos] = np.arange(len(jac_pos))            # no duplicates: a permutation
     jac_g = ca.MX(jac_sp, JV[order.tolist()])
@@ -457,19 +670,36 @@ def transcribe(problem: OcpProblem) -> Transcription:
     k = np.repeat(np.arange(N), len(hr))
     gi, gj = idx[np.tile(hr, N), k], idx[np.tile(hc, N), k]
     rows_h, cols_h = np.minimum(gi, gj), np.maximum(gi, gj)
+    n_rate = 0
     if H_rate is not None:
         upper = rate[0] <= rate[1]
         rows_h = np.concatenate([rows_h, rate[0][upper]])
         cols_h = np.concatenate([cols_h, rate[1][upper]])
+        n_rate = int(np.count_nonzero(upper))
+    for b in blocks:                                     # obstacle blocks' triplets last
+        br, bc = (np.asarray(a) for a in b["fn"]["hess_sp"].get_triplet())
+        nb = b["idx"].shape[1]
+        kb = np.repeat(np.arange(nb), len(br))
+        bi, bj = b["idx"][np.tile(br, nb), kb], b["idx"][np.tile(bc, nb), kb]
+        rows_h = np.concatenate([rows_h, np.minimum(bi, bj)])
+        cols_h = np.concatenate([cols_h, np.maximum(bi, bj)])
     hess_sp, hess_pos, hess_nnz = _ccs(nw, nw, rows_h, cols_h)
     n_int = N * len(hr)
     sigma = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", ng * N)
-    HV = ca.vec(fn["hess"].map(N)(V, P, ca.repmat(sigma, 1, N), ca.reshape(lam_g, ng, N)))
+    lam_g = ca.MX.sym("lam_g", ng * N + ng_obs)
+    lam_int = ca.reshape(lam_g[:ng * N], ng, N) if blocks else ca.reshape(lam_g, ng, N)
+    HV = ca.vec(fn["hess"].map(N)(V, P, ca.repmat(sigma, 1, N), lam_int))
     h_nz = ca.mtimes(_scatter(hess_pos[:n_int], hess_nnz), HV)
     if H_rate is not None:
-        const = np.bincount(hess_pos[n_int:], weights=rate[2][upper], minlength=hess_nnz)
+        const = np.bincount(hess_pos[n_int:n_int + n_rate], weights=rate[2][upper], minlength=hess_nnz)
         h_nz = h_nz + sigma * ca.DM(const)
+    pos, row0 = n_int + n_rate, ng * N
+    for b in blocks:
+        nb, ngb, nh = b["idx"].shape[1], b["fn"]["ng"], b["fn"]["hess_sp"].nnz()
+        lam_b = ca.reshape(lam_g[row0:row0 + nb * ngb], ngb, nb)
+        HB = ca.vec(b["fn"]["hess"].map(nb)(b["V"], b["par"], lam_b))
+        h_nz = h_nz + ca.mtimes(_scatter(hess_pos[pos:pos + nb * nh], hess_nnz), HB)
+        pos, row0 = pos + nb * nh, row0 + nb * ngb
     hess_l = ca.MX(hess_sp, h_nz)
 
     derivatives = {
@@ -509,11 +739,16 @@ def transcribe(problem: OcpProblem) -> Transcription:
     x0 = np.asarray(problem.start.vector())
     x_nodes_lo[0] = x0; x_nodes_hi[0] = x0
 
+    lbg, ubg = lo.ravel(), hi.ravel()
+    if blocks:
+        lbg = np.concatenate([lbg] + [b["lo"].ravel() for b in blocks])
+        ubg = np.concatenate([ubg] + [b["hi"].ravel() for b in blocks])
     tr = Transcription(problem=problem, road=road, coll=coll, s_nodes=s_nodes, s_coll=s_coll,
                        kappa_coll=kappa_c, w_left_coll=wl_c, w_right_coll=wr_c,
                        x_scale=x_scale, u_scale=u_scale, z_scale=z_scale, algebraic_loads=algebraic,
                        nlp={"x": w, "f": J, "g": g}, derivatives=derivatives,
-                       lbx=np.empty(0), ubx=np.empty(0), lbg=lo.ravel(), ubg=hi.ravel(), outputs=outputs)
+                       lbx=np.empty(0), ubx=np.empty(0), lbg=lbg, ubg=ubg, outputs=outputs,
+                       obstacles=obstacle_info)
     xc_lo = np.broadcast_to(x_lo, (N, d, NX)); xc_hi = np.broadcast_to(x_hi, (N, d, NX))
     tr.lbx = tr.pack(x_nodes_lo, xc_lo, np.tile(u_lo, (N, 1)), np.broadcast_to(z_lo, (N, d, NZ)))
     tr.ubx = tr.pack(x_nodes_hi, xc_hi, np.tile(u_hi, (N, 1)), np.broadcast_to(z_hi, (N, d, NZ)))

@@ -41,6 +41,12 @@ def _car_and_surface(args: argparse.Namespace):
     return load_vehicle(args.vehicle), load_surface(args.surface)
 
 
+def _add_obstacles(p) -> None:
+    p.add_argument("--obstacles", metavar="NAME|FILE",
+                   help="obstacle file (YAML with an 'obstacles:' list; or the name of a shipped one in "
+                        "tracks/obstacles/) added to the track's own obstacles")
+
+
 def _add_car_and_surface(p) -> None:
     p.add_argument("--vehicle", default="reference_car", metavar="NAME|FILE",
                    help="shipped vehicle name or YAML file (default reference_car)")
@@ -51,7 +57,7 @@ def _add_car_and_surface(p) -> None:
 def _run_track(args: argparse.Namespace) -> int:
     from planner.road import load_road
 
-    road = load_road(args.track)
+    road = load_road(args.track, obstacles=args.obstacles)
     vehicle, surface = _car_and_surface(args)
     out = Path(args.out) if args.out else Path("out") / f"track_{re.sub(r'[^A-Za-z0-9_.-]+', '_', road.name)}.png"
     from planner.plots_road import save_road_plot
@@ -71,6 +77,7 @@ def _add_track(subparsers) -> None:
     p.add_argument("--track", required=True, metavar="NAME|FILE",
                    help="shipped track name (e.g. uturn) or path to a .yaml or .csv track file")
     p.add_argument("--out", metavar="FILE.png", help="picture to write (default out/track_<name>.png)")
+    _add_obstacles(p)
     _add_car_and_surface(p)
     p.set_defaults(func=_run_track)
 
@@ -86,10 +93,10 @@ def _run_drive(args: argparse.Namespace) -> int:
     from planner.road import load_road
 
     # Validate everything before any file is written.
-    road = load_road(args.track)
+    road = load_road(args.track, obstacles=args.obstacles)
     config = load_planner_config(args.config)
     vehicle, surface = _car_and_surface(args)
-    plant = load_plant(args.plant)
+    plant = load_plant(args.plant).on_nominal(vehicle, surface)
     if args.laps < 1:
         raise PlannerError(f"--laps must be >= 1, got {args.laps}")
     v0 = args.v0 if args.v0 is not None else (13.0 if road.closed else 12.0)
@@ -101,7 +108,8 @@ def _run_drive(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.s0) and 0.0 <= args.s0 < s_last):
         raise PlannerError(f"--s0 must be an arc length on the road, in [0, {s_last:.3f}) m, got {args.s0}")
     result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True, s0_m=args.s0,
-                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface, plant=plant)
+                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface, plant=plant,
+                            obstacles=args.obstacles)
     pt = result.plan_time_ms
     summary = {
         "track": road.name, "vehicle": vehicle.name, "surface": surface.name,
@@ -118,13 +126,24 @@ def _run_drive(args: argparse.Namespace) -> int:
         "refined_plans": result.refined_plans, "refine_fallbacks": result.refine_fallbacks,
         "config": config.to_dict(), "config_file": str(args.config) if args.config else "planner/configs/default.yaml",
         "plant": plant.to_dict(),
-        "tracking": (result.tracking.summary() | {"reference_roots": result.reference_roots}
+        "tracking": (result.tracking.summary() | {"unrealised_plans": result.unrealised_plans}
                      if result.tracking is not None else None),
+        "obstacles_file": args.obstacles, "obstacles": len(road.obstacles), "obstacle_free": result.obstacle_free,
+        "obstacle_clearance_m": result.obstacle_clearance_m if math.isfinite(result.obstacle_clearance_m) else None,
     }
     try:
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "summary.json", summary | {"kept_plans": result.kept_plans})
         result.trajectory.to_csv(out / "trajectory.csv")
+        if args.export:
+            from planner.export import export_formats, write_exports
+
+            try:
+                write_exports(out, result.trajectory, road, export_formats(args.export), args.tum_heading,
+                              description=f"sbmp planner drive: {road.name}, {vehicle.name} on {surface.name}, "
+                                          f"status {result.status}")
+            except ValueError as exc:       # e.g. a drive that ended before its second sample
+                logging.getLogger("planner.export").warning("--export skipped: %s", exc)
         from planner.plots import save_all
 
         save_all(result, road, out, car=(vehicle.length_m, vehicle.width_m))
@@ -151,9 +170,12 @@ def _run_drive(args: argparse.Namespace) -> int:
 
 #: Why a drive did not finish, by status (printed with the status on stderr).
 _WHY_NOT_FINISHED = {
-    "no_plan": "no plan keeps the car on the road within its input bounds from there; the scenario may be "
-               "infeasible on this surface (for example the car cannot brake in time for the first corner)",
+    "no_plan": "no plan keeps the car on the road (and clear of any obstacle) within its input bounds from there; "
+               "the scenario may be infeasible on this surface (for example the car cannot brake in time for the "
+               "first corner), or an obstacle blocks the road (summary.json gives the reason)",
     "off_road": "the driven car left the road",
+    "collision": "the driven car touched an obstacle",
+    "spin": "the true car spun (|side-slip| above 90 deg): the tracking controller lost it",
     "time_limit": "the time limit ran out before the finish",
 }
 
@@ -175,7 +197,11 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--plant", default="ideal", metavar="NAME|FILE",
                    help="the true car: shipped plant name (ideal, lagged) or YAML file (default ideal: perfect "
                         "actuation); any other plant is tracked in closed loop by an LQR")
+    _add_obstacles(p)
     _add_car_and_surface(p)
+    from planner.export import add_export_arguments
+
+    add_export_arguments(p, "the driven trajectory")
     p.set_defaults(func=_run_drive)
 
 

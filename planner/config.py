@@ -259,6 +259,29 @@ class RoadConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ClosedLoopConfig:
+    """How the planner plans when a controller tracks its plans on a plant
+    other than perfect actuation (``planner drive --plant``); not used with
+    perfect actuation, whose plans and numbers these keys never change."""
+
+    extra_margin_m: float = field(float, "m", low=0.0, high=2.0,
+                                  doc="extra clearance beyond road.road_margin_m that every primitive after a "
+                                      "plan's first keeps, room for the tracking error; the first primitive, "
+                                      "which starts at the measured state, keeps road.road_margin_m alone")
+    steer_rate_share: float = field(float, "", positive=True, high=1.0,
+                                    doc="the primitives' steering rate stays within this share of the plant's "
+                                        "steering rate limit (and within primitives.delta_rate_max_radps), "
+                                        "leaving the controller the rest for its corrections")
+    transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
+                                          doc="the transient children's end |side-slip| bound for tracked plans "
+                                              "(replaces primitives.transient_beta_max_rad where lower): the "
+                                              "controller loses the deepest, fastest drifts")
+    beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
+                                doc="a plan whose realisation (the nominal car driven along it by the controller) "
+                                    "reaches a larger |side-slip| anywhere is not committed")
+
+
+@dataclasses.dataclass(frozen=True)
 class RefineConfig:
     """Refinement of each searched plan into a locally optimal one (:mod:`planner.refine`)."""
 
@@ -323,6 +346,7 @@ class PlannerConfig:
     costs: CostsConfig = _section(CostsConfig, "heuristic, envelope, prunes and step-cost weights")
     terminal: TerminalConfig = _section(TerminalConfig, "terminal-viability terms and goal look-ahead")
     road: RoadConfig = _section(RoadConfig, "road margin and raster")
+    closed_loop: ClosedLoopConfig = _section(ClosedLoopConfig, "planning for a tracked plant (closed loop)")
     refine: RefineConfig = _section(RefineConfig, "refinement of the searched plan (horizon NLP)")
 
     @staticmethod

@@ -24,6 +24,14 @@ perfect actuation nothing of this runs (the drive is the paper's, bit for bit).
 A cycle that finds no feasible plan keeps the
 rest of the previous one; when nothing is left the drive stops with status
 ``no_plan`` (or ``off_road`` if the car left the road).
+
+*Obstacles* (``road.obstacles``, :mod:`planner.road.obstacles`): the start
+pose must keep clear of them (else a :class:`PlannerError` naming the
+obstacle), and the exact check of every driven sample also measures the
+footprint's distance to them: a contact ends the drive with status
+``collision`` and the lap it happened in does not count. An obstacle that
+leaves no gap the car fits through ends the drive ``no_plan`` with the
+``reason`` ``"blocked at s = ... m"``.
 """
 from __future__ import annotations
 
@@ -40,6 +48,7 @@ from esm.params import Vehicle
 from planner.config import PlannerConfig
 from planner.errors import PlannerError
 from planner.road import Road
+from planner.road.obstacles import first_contact, footprint_clearance
 from planner.primitives import Family
 from planner.search import Plan
 from planner.state import State
@@ -49,7 +58,12 @@ from planner.tracking import TrackingReport, tracking_report
 
 log = logging.getLogger(__name__)
 
-STATUSES = ("finished", "no_plan", "off_road", "time_limit")
+STATUSES = ("finished", "no_plan", "off_road", "time_limit", "collision", "spin")
+
+#: Closed loop: the true car counts as spun once its |side-slip| exceeds this
+#: [rad] (it then moves sideways or backwards relative to its heading, which
+#: no plan of the ESM asks for; the controller has lost it).
+SPIN_BETA_RAD = 0.5 * math.pi
 DRIFT_THRESHOLD_RAD = 0.4
 
 
@@ -84,6 +98,11 @@ class ClosedLoopExecutor(Executor, Protocol):
         """The committed reference from the current sample on (called at the
         start and whenever the drive commits a new plan)."""
 
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A plan (times (n,), states (n, 6), inputs (n, 2)) as the controller
+        would drive it on the nominal car: its states (n, 6) and applied
+        inputs (n, 2), a reference the model reproduces."""
+
     def measured_state(self) -> np.ndarray:
         """(6,) the state measured at the last sample driven."""
 
@@ -99,7 +118,8 @@ class ClosedLoopExecutor(Executor, Protocol):
 
 def is_closed_loop(executor: Executor) -> bool:
     """True if ``executor`` drives its own plant (:class:`ClosedLoopExecutor`)."""
-    return all(callable(getattr(executor, name, None)) for name in ("commit", "measured_state", "predict", "stats"))
+    return all(callable(getattr(executor, name, None))
+               for name in ("commit", "measured_state", "predict", "realise", "stats"))
 
 
 class PerfectActuation:
@@ -114,7 +134,10 @@ class DriveResult:
     """Outcome of a receding-horizon drive.
 
     Attributes:
-        status: ``finished``, ``no_plan``, ``off_road`` or ``time_limit``.
+        status: ``finished``, ``no_plan``, ``off_road``, ``time_limit`` or
+            ``collision`` (a driven footprint touched an obstacle), or in
+            closed loop ``spin`` (the true car's |beta| exceeded
+            :data:`SPIN_BETA_RAD`).
         completed: True if the end line was crossed.
         on_road: True if every driven sample has its footprint on the road (exact rule).
         finish_time_s: time of the first crossing of the end line [s] (None if not finished).
@@ -137,12 +160,17 @@ class DriveResult:
         lap_times_s: time of each completed lap [s] (closed roads).
         tracking: how the closed loop tracked its references
             (:class:`planner.tracking.TrackingReport`); None with perfect actuation.
-        reference_roots: closed loop: cycles that found no plan from the
-            predicted (measured) state and planned from the committed
-            reference's state instead (0 with perfect actuation).
+        unrealised_plans: closed loop: cycles whose plan, as the controller
+            would drive it on the nominal car (:meth:`ClosedLoopExecutor.realise`),
+            left the road, so the committed one was kept (0 with perfect actuation).
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
             last committed state); None for the other statuses.
+        obstacle_free: True if no driven sample's footprint touches an
+            obstacle (exact distances, :func:`planner.road.footprint_clearance`);
+            True on a road without obstacles.
+        obstacle_clearance_m: smallest distance [m] of a driven footprint to
+            an obstacle (inf without obstacles).
     """
 
     status: str
@@ -164,7 +192,9 @@ class DriveResult:
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
     tracking: TrackingReport | None = None
     reason: str | None = None
-    reference_roots: int = 0
+    unrealised_plans: int = 0
+    obstacle_free: bool = True
+    obstacle_clearance_m: float = math.inf
 
 
 @dataclasses.dataclass
@@ -222,8 +252,7 @@ class DriveCounters:
         lap_end_times_s: time of each crossing of the start line [s].
         refined: cycles whose plan was refined.
         refine_fallbacks: refinements not committed, by reason.
-        reference_roots: closed loop: cycles that found no plan from the
-            predicted state and planned from the reference's state instead.
+        unrealised: closed loop: plans whose realisation left the road (not committed).
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -236,7 +265,7 @@ class DriveCounters:
     lap_end_times_s: list[float] = dataclasses.field(default_factory=list)
     refined: int = 0
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
-    reference_roots: int = 0
+    unrealised: int = 0
 
 
 @dataclasses.dataclass
@@ -328,7 +357,9 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             (default: generous, from the distance at 3 m/s plus 30 s).
         keep_plans: keep every cycle's plan in the result (for animations).
         executor: tracking of the plan (default: :class:`PerfectActuation`);
-            a :class:`ClosedLoopExecutor` closes the loop (module docstring).
+            a :class:`ClosedLoopExecutor` closes the loop (module docstring);
+            the driven samples' footprint is then that of its ``plant.vehicle``
+            (the true car) when it has one.
         tree_cycles: cycles whose explored tree is kept (with ``keep_plans``; None = all).
 
     Raises:
@@ -340,6 +371,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     s0h, _ = road.to_frenet(start.x_m, start.y_m)
     if not bool(_footprint_on_road(road, vehicle, start.to_array()[None, :], np.atleast_1d(s0h))[0]):
         raise PlannerError("the start state's footprint is not on the road")
+    if road.obstacles:
+        _check_start_clear(road, vehicle, start)
     executor = executor or PerfectActuation()
     closed = is_closed_loop(executor)
     dt = timing.integration_step_s
@@ -351,6 +384,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         max_time_s = 30.0 + (goal_s - s_start) / 3.0
     counters = DriveCounters()
     driven = DrivenSamples.at_start(start, s_start)
+    # The driven samples are the true car's: in closed loop, check the
+    # plant's own footprint (its vehicle may differ from the planner's).
+    true_car = getattr(getattr(executor, "plant", None), "vehicle", None) if closed else None
+    true_car = true_car if isinstance(true_car, Vehicle) else vehicle
 
     def make_plan(state: State, t0: float, s_ref: float, cycle: int) -> Plan:
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
@@ -359,7 +396,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
         return _result(status="no_plan", finish_t=None, driven=driven, counters=counters, road=road,
-                       vehicle=vehicle, executor=executor if closed else None,
+                       vehicle=true_car, executor=executor if closed else None,
                        reason=f"no feasible plan from the start (s = {float(road.wrap_s(s_start)):.1f} m)")
     ref = _Reference.of(p0)
     if closed:
@@ -369,7 +406,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     next_lap_s = s_start + road.length_m if road.closed else math.inf
     cycle = 0
     while True:
-        i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, vehicle,
+        i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, true_car,
                                                        next_lap_s, goal_s, closed)
         if status is not None:
             break
@@ -382,9 +419,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             status = "time_limit"
             break
         cycle += 1
-        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None)
+        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
+                road=road, vehicle=vehicle, beta_max_rad=planner.config.closed_loop.beta_max_rad)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
-    return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=vehicle,
+    return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
                    executor=executor if closed else None, reason=reason)
 
 
@@ -490,13 +528,48 @@ def _advance(executor: Executor, ref: _Reference, n_rep: int, driven: DrivenSamp
         if f >= 0:
             name = Family(int(f)).name.lower()
             counters.family_steps[name] = counters.family_steps.get(name, 0) + int(n)
-    if not np.all(_footprint_on_road(road, vehicle, x, s)):
+    if closed and np.any(np.abs(x[:, StateIndex.BETA]) > SPIN_BETA_RAD):
+        status, finish_t = "spin", None
+    elif not np.all(_footprint_on_road(road, vehicle, x, s)):
         status, finish_t = "off_road", None
+    elif road.obstacles:
+        touch = _obstacle_contact(road, vehicle, x)
+        if np.any(touch):
+            _drop_laps_after(counters, float(t[int(np.argmax(touch))]))
+            status, finish_t = "collision", None
     return i_end, next_lap_s, status, finish_t
 
 
+def _obstacle_contact(road: Road, vehicle: Vehicle, states: np.ndarray) -> np.ndarray:
+    """(n,) True where the car's footprint at ``states`` (n, 6) touches an
+    obstacle of ``road`` (exact distances)."""
+    S = StateIndex
+    return footprint_clearance(road.obstacles, states[:, S.X], states[:, S.Y], states[:, S.PSI], vehicle.length_m,
+                               vehicle.width_m, horizon_m=1.0) <= 0.0
+
+
+def _drop_laps_after(counters: DriveCounters, t_s: float) -> None:
+    """Forget the lap crossings at or after ``t_s`` [s]: a lap with a
+    contact does not count."""
+    counters.lap_end_times_s[:] = [tl for tl in counters.lap_end_times_s if tl < t_s]
+
+
+def _check_start_clear(road: Road, vehicle: Vehicle, start: State) -> None:
+    """Raise a :class:`PlannerError` naming the obstacle (file, number,
+    fields) if the car's footprint at ``start`` touches one."""
+    i = first_contact(road.obstacles, start.x_m, start.y_m, start.psi_rad, vehicle.length_m, vehicle.width_m)
+    if i is None:
+        return
+    o = road.obstacles[i]
+    fields = ", ".join(repr(f) for f in o.position_fields)
+    raise PlannerError(f"{o.label}: field{'s' if len(o.position_fields) > 1 else ''} {fields}: the obstacle "
+                       f"overlaps the car's footprint at the start pose (x = {start.x_m:.2f} m, y = "
+                       f"{start.y_m:.2f} m, psi = {start.psi_rad:.2f} rad); move it, or start elsewhere")
+
+
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
-            n_rep_next: int, closed_loop: ClosedLoopExecutor | None = None) -> None:
+            n_rep_next: int, closed_loop: ClosedLoopExecutor | None = None, road: Road | None = None,
+            vehicle: Vehicle | None = None, beta_max_rad: float = math.inf) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -506,12 +579,15 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     In closed loop (``closed_loop`` given) the state ahead is the measured
     state propagated along the committed reference by the executor's
     :meth:`ClosedLoopExecutor.predict`, with the reference's inputs at the
-    switch, and the executor is told the new committed reference. If no
-    plan starts there (a root a few centimetres nearer the edge than the
-    reference, whose plans keep only the search margin, may have no child
-    on the road), the cycle plans once more from the committed reference's
-    own state there, as with perfect actuation (counted in
-    ``counters.reference_roots``)."""
+    switch. A plan found from there is *realised* before it is committed
+    (:meth:`ClosedLoopExecutor.realise`: the nominal car driven along it by
+    the controller), and the realised states and applied inputs are what
+    is committed, so that the controller tracks a reference the model
+    reproduces; a realisation that leaves the road (exact rule, the
+    ``vehicle``'s footprint on ``road``) or whose |beta| exceeds
+    ``beta_max_rad`` [rad] is not committed (counted in
+    ``counters.unrealised``). If no plan is found, or it is not committed,
+    the committed reference goes on, as with perfect actuation."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
@@ -521,11 +597,6 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     else:
         pred = State.from_arrays(closed_loop.predict(ref.inputs[ref.i_now:i_pred]), ref.inputs[i_pred])
         p = make_plan(pred, t_pred, s_pred, cycle)
-        if not p.feasible:
-            counters.reference_roots += 1
-            log.info("cycle %d (t = %.2f s): no plan from the predicted state; planning from the reference's",
-                     cycle, t_pred)
-            p = make_plan(ref.start_at(i_pred), t_pred, s_pred, cycle)
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may
     # lead into a dead end sooner (the search can miss the old chain,
@@ -541,6 +612,19 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
         log.info("cycle %d (t = %.2f s): plan without a recovery at its end; kept the committed one",
                  cycle, p.t_s[0])
     elif p.feasible:
+        if closed_loop is not None:
+            xs, us = closed_loop.realise(p.t_s, p.states, p.inputs)
+            why = None
+            if np.max(np.abs(xs[:, StateIndex.BETA])) > beta_max_rad:
+                why = f"reaches |beta| {np.max(np.abs(xs[:, StateIndex.BETA])):.2f} rad"
+            elif not np.all(_footprint_on_road(road, vehicle, xs, p.s_m)):
+                why = "leaves the road"
+            if why is not None:
+                counters.unrealised += 1
+                log.info("cycle %d (t = %.2f s): the plan, as the controller would drive it, %s; "
+                         "kept the committed one", cycle, p.t_s[0], why)
+                return
+            p = dataclasses.replace(p, states=xs, inputs=us)
         ref.commit(p, i_pred)
         if closed_loop is not None:
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
@@ -572,6 +656,15 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
     on_road = bool(np.all(_footprint_on_road(road, vehicle, x, s_un)))
     if status == "finished" and not on_road:
         status = "off_road"
+    clearance = math.inf
+    if road.obstacles:
+        gaps = footprint_clearance(road.obstacles, x[:, S.X], x[:, S.Y], x[:, S.PSI], vehicle.length_m,
+                                   vehicle.width_m)
+        clearance = float(np.min(gaps))
+        if clearance <= 0.0:
+            _drop_laps_after(counters, float(t[int(np.argmax(gaps <= 0.0))]))
+            if status == "finished":
+                status = "collision"
     laps = counters.lap_end_times_s
     tracking = None
     if executor is not None and driven.ref_states:
@@ -587,8 +680,9 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        kept_plans=counters.kept, unsafe_plans=counters.unsafe,
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
-                       reference_roots=counters.reference_roots,
-                       reason=reason if status == "no_plan" else None)
+                       unrealised_plans=counters.unrealised,
+                       reason=reason if status == "no_plan" else None,
+                       obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 
 
 def _shares(steps: dict) -> dict:
@@ -597,11 +691,58 @@ def _shares(steps: dict) -> dict:
     return {k: steps[k] / total for k in sorted(steps)} if total else {}
 
 
+def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
+    """``config`` for plans that a controller tracks on ``plant``
+    (``closed_loop`` section): the primitives' steering rate limit lowered
+    to ``closed_loop.steer_rate_share`` of the plant's
+    (:attr:`planner.plant.Plant.steer_rate_limit_radps`) where that is
+    lower, so that no primitive asks the actuator for more than it can give
+    and the controller keeps the rest for its corrections; and the
+    transient children's |beta| bound lowered to
+    ``closed_loop.transient_beta_max_rad`` where that is lower (measured:
+    on Norisring and BrandsHatch the controller, even on the nominal car,
+    lost plans drifting at up to 1.3 rad at 20 m/s and more)."""
+    prim, cl = config.primitives, config.closed_loop
+    limit = cl.steer_rate_share * plant.steer_rate_limit_radps
+    changes = {}
+    if limit < prim.delta_rate_max_radps:
+        changes["delta_rate_max_radps"] = float(limit)
+    if cl.transient_beta_max_rad < prim.transient_beta_max_rad:
+        changes["transient_beta_max_rad"] = cl.transient_beta_max_rad
+    if not changes:
+        return config
+    log.info("plans for the plant %s: %s", plant.name, ", ".join(f"primitives.{k} = {v:.3g}" for k, v in changes.items()))
+    return dataclasses.replace(config, primitives=dataclasses.replace(prim, **changes))
+
+
+def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: PlannerConfig, plant: Plant,
+                      start: State, threads: int | None = None):
+    """The planner and the executor that drive ``plant`` from ``start``: for
+    a plant perfect for ``vehicle`` on ``surface``, the planner of ``config``
+    and None (perfect actuation); for any other, the planner of
+    :func:`plant_limited_config`, told its plans are tracked, and a
+    :class:`planner.tracking.TrackingExecutor` starting at ``start``. Shared
+    by :func:`drive_scenario` and the sweep, so both build the same drive.
+    ``threads``: as :class:`planner.search.Planner`."""
+    from planner.search import Planner
+    from planner.tracking import TrackingExecutor
+
+    tracked = not plant.is_perfect_for(vehicle, surface)
+    if tracked:
+        config = plant_limited_config(config, plant)
+    planner = Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=tracked)
+    executor = None
+    if tracked:
+        executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
+                                    start.inputs_array())
+    return planner, executor
+
+
 def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | Path | None = None,
                    *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
                    cache_dir: str | Path | None = None, s0_m: float = 0.0,
                    vehicle: str | Path = "reference_car", surface: str | Path = "gravel",
-                   plant: str | Path | Plant = "ideal") -> DriveResult:
+                   plant: str | Path | Plant = "ideal", obstacles: str | Path | None = None) -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
     shipped one); start at s = ``s0_m`` (default 0), d = 0, heading along the
@@ -613,35 +754,34 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
     perfect for the planner's car (:meth:`planner.plant.Plant.is_perfect_for`)
     is driven with :class:`PerfectActuation`, as without it; any other is
     tracked in closed loop by a :class:`planner.tracking.TrackingExecutor`.
+    ``obstacles``: an obstacle sidecar file (or shipped name) added to the
+    track's own obstacles (:func:`planner.road.load_road`).
 
     Raises:
-        esm.common.errors.EsmError: unknown track, bad config, bad arguments.
+        esm.common.errors.EsmError: unknown track, bad config, bad arguments,
+            a bad obstacle file, an obstacle over the start pose.
     """
     from esm.manifold import load_or_build
     from esm.params import load_surface, load_vehicle
     from planner.config import load_planner_config
     from planner.plant import load_plant
     from planner.road import load_road
-    from planner.search import Planner
-    from planner.tracking import TrackingExecutor
 
     if not (isinstance(v0_mps, (int, float)) and math.isfinite(v0_mps)):
         raise PlannerError(f"v0 must be a finite speed in m/s, got {v0_mps!r}")
     vehicle, surface = load_vehicle(vehicle), load_surface(surface)
-    plant = plant if isinstance(plant, Plant) else load_plant(plant)
+    plant = (plant if isinstance(plant, Plant) else load_plant(plant)).on_nominal(vehicle, surface)
     if not vehicle.v_min_mps <= v0_mps <= vehicle.v_max_mps:
         raise PlannerError(f"v0 = {v0_mps} m/s is outside the car's speed range "
                            f"[{vehicle.v_min_mps}, {vehicle.v_max_mps}] m/s")
     config = load_planner_config(config_path)
-    road = load_road(track)
+    road = load_road(track, obstacles=obstacles)
     s_last = road.length_m if road.closed else road.finish_s_m
     if not (isinstance(s0_m, (int, float)) and math.isfinite(s0_m) and 0.0 <= s0_m < s_last):
         raise PlannerError(f"s0 = {s0_m} m: the start must lie on the road, in [0, {s_last:.3f}) m")
+    if road.obstacles:                      # (drive checks it too; here before the ESM is built)
+        _check_start_clear(road, vehicle, start_state(road, v0_mps, s_m=float(s0_m)))
     manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
-    planner = Planner(manifold, road, vehicle, surface, config)
     start = start_state(road, v0_mps, s_m=float(s0_m))
-    executor = None
-    if not plant.is_perfect_for(vehicle, surface):
-        executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
-                                    start.inputs_array())
+    planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start)
     return drive(planner, start, laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles, executor=executor)

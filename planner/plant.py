@@ -150,6 +150,19 @@ class Plant:
                 and self.dead_time_s == 0.0 and not self.noise_sigma.any
                 and self.vehicle == vehicle and self.surface == surface)
 
+    def on_nominal(self, vehicle: Vehicle, surface: Surface) -> "Plant":
+        """This plant driving the planner's ``vehicle`` (``surface``) as its
+        truth wherever the plant file left ``vehicle:`` (``surface:``) at the
+        format's default: ``ideal`` and ``lagged`` name no car or surface of
+        their own, so on snow they drive snow, not gravel. A plant that names
+        a file (the mismatch plants) keeps its own truth."""
+        changes: dict[str, Any] = {}
+        if self.vehicle_file == PLANT_SCHEMA["vehicle"].default:
+            changes |= {"vehicle": vehicle, "vehicle_file": vehicle.name}
+        if self.surface_file == PLANT_SCHEMA["surface"].default:
+            changes |= {"surface": surface, "surface_file": surface.name}
+        return dataclasses.replace(self, **changes) if changes else self
+
     def to_dict(self) -> dict[str, Any]:
         """The resolved plant as plain data (for summary.json)."""
         return {"name": self.name, "file": self.file, "vehicle_file": self.vehicle_file,

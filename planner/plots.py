@@ -13,6 +13,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 
 from esm.model import StateIndex  # noqa: E402
 from planner.drive import DRIFT_THRESHOLD_RAD, DriveResult  # noqa: E402
+from planner.plots_road import draw_obstacles  # noqa: E402
 from planner.road import Road  # noqa: E402
 
 
@@ -31,6 +32,7 @@ def _road(ax, road: Road, s_lo: float | None = None, s_hi: float | None = None) 
         for sl in (0.0, road.finish_s_m):
             x, y = road.to_cartesian([sl, sl], [road.w_left(sl), -road.w_right(sl)])
             ax.plot(x, y, "k-", lw=1.5)
+    draw_obstacles(ax, road.obstacles, label=None)
 
 
 def _car(ax, x, y, psi, length, width, **kw) -> None:

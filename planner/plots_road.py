@@ -2,8 +2,9 @@
 
 :func:`plot_road` draws a track: the centreline coloured by curvature (with a
 colour bar), both edges, the start line, the end line of an open road, a
-direction-of-travel arrow and, for an open road, a dashed glimpse of its
-straight extensions.
+direction-of-travel arrow, the obstacles and, for an open road, a dashed
+glimpse of its straight extensions. :func:`draw_obstacles` draws obstacles
+on any axes (every picture of a drive, and the OCP's report, use it).
 """
 from __future__ import annotations
 
@@ -15,6 +16,29 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from planner.road import Road
+
+
+OBSTACLE_STYLE = dict(facecolor="tab:orange", edgecolor="black", alpha=0.85, lw=0.8)
+"""Patch style of the obstacles in every picture."""
+
+
+def draw_obstacles(ax, obstacles, label: str | None = "obstacles", zorder: float = 6, **style) -> None:
+    """Draw ``obstacles`` (:mod:`planner.road.obstacles` shapes, e.g.
+    ``road.obstacles``) on the matplotlib axes ``ax``, with their exact
+    outline (a circle as a circle), filled; ``label`` goes on the first one
+    (for a legend); ``style`` overrides :data:`OBSTACLE_STYLE`."""
+    from matplotlib.patches import Circle as CirclePatch, Polygon as PolygonPatch
+
+    kw = {**OBSTACLE_STYLE, **style}
+    for k, o in enumerate(obstacles):
+        lab = label if k == 0 else None
+        if o.kind == "circle":
+            patch = CirclePatch((o.x_m, o.y_m), o.radius_m, label=lab, zorder=zorder, **kw)
+        elif o.kind == "rectangle":
+            patch = PolygonPatch(o.corners(), closed=True, label=lab, zorder=zorder, **kw)
+        else:
+            patch = PolygonPatch(o.vertices(), closed=True, label=lab, zorder=zorder, **kw)
+        ax.add_patch(patch)
 
 
 def _cross_line(ax, road: Road, s: float, colour: str, label: str) -> None:
@@ -63,6 +87,7 @@ def plot_road(road: Road, ax=None, ds_m: float = 0.5, title: str | None = None):
     ax.annotate("", xy=(x0 + size * np.cos(th), y0 + size * np.sin(th)), xytext=(x0, y0),
                 arrowprops=dict(arrowstyle="-|>", color="black", lw=2, mutation_scale=20), zorder=5)
     ax.plot([], [], marker=r"$\rightarrow$", ls="", color="black", ms=12, label="direction of travel")
+    draw_obstacles(ax, road.obstacles)
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.grid(True, alpha=0.3)

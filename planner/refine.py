@@ -29,6 +29,20 @@ the same model and the same road rule, warm-started from the searched plan:
   heading, progress and inputs). Near the edge, a node's corner margin is
   the searched plan's own clearance there, so a root close to the edge does
   not make the NLP infeasible.
+* **Obstacles** (only on a road with ``road.obstacles``, and only in a
+  cycle whose horizon comes near one): a second NLP, built on first use,
+  adds the constraints of :mod:`planner.road.obstacle_constraints` (the
+  OCP's own builder). Each interval has :data:`_OBSTACLE_SLOTS` slots for
+  the convex pieces nearest to the searched plan over it; the car is
+  evaluated at its two nodes, its RK4 sub-step and
+  :data:`_OBSTACLE_SPLIT` - 1 cubic Hermite points of ``(s, n, xi)`` on
+  each sub-step between them, placed in the plane by tables of the
+  centreline's x, y and heading over the interval's window. At every point
+  every disc of the footprint's cover keeps its radius, the between-point
+  inflation and :data:`_OBSTACLE_MARGIN_M` from each piece. No side is
+  imposed: the searched plan is clear of the obstacles and the solve stays
+  near it; a refined plan that touches one is not committed anyway (the
+  planner's exact check of every output sample).
 * **The road** enters as parameters: for every interval a window around the
   warm start of the widths (piecewise linear) and of the curvature (piecewise
   constant per cell, from the road heading: :func:`cell_coefficients`), and
@@ -68,6 +82,8 @@ from esm.simulate import rk4_step
 from planner.config import PlannerConfig
 from planner.road import Road
 from planner.road.footprint import corner_offsets
+from planner.road.obstacle_constraints import (DiscCover, clearance_rows, far_parameters, piece_parameters,
+                                               piece_size, split_piece)
 from planner.transient import hermite
 
 log = logging.getLogger(__name__)
@@ -81,6 +97,20 @@ _AHEAD_M = 22.0
 _TABLE_DS_M = 1.0
 #: Speed margin above the model's lower speed bound [m/s] (v > 0 everywhere).
 _V_FLOOR_MPS = 1.0
+#: Obstacle pieces per shooting interval of the NLP with obstacles (the nearest to the searched plan).
+_OBSTACLE_SLOTS = 3
+#: Vertices of a slot's piece (larger convex pieces are split into fans of this many).
+_OBSTACLE_VERTICES = 4
+#: Discs of the footprint's cover in the obstacle constraints.
+_OBSTACLE_DISCS = 5
+#: Clearance [m] the refined plan keeps from every obstacle beyond the between-point
+#: inflation (it also covers the centreline tables' chords, about 1 cm).
+_OBSTACLE_MARGIN_M = 0.1
+#: Evaluation points per RK4 sub-step (its start and Hermite points after it).
+_OBSTACLE_SPLIT = 3
+#: A piece takes a slot of an interval when its bounding circle comes within
+#: this distance [m] of the searched plan's chord over the interval.
+_OBSTACLE_NEAR_M = 8.0
 
 
 class FrenetState(enum.IntEnum):
@@ -163,7 +193,15 @@ def cartesian_rhs(vehicle: Vehicle, surface: Surface, x, u):
 
 def _linear_input_step(rhs: Callable, x, ua, ub, h: float, substeps: int):
     """``substeps`` RK4 steps over ``h`` [s] with the inputs linear in time from ``ua`` to ``ub``."""
+    return _linear_input_knots(rhs, x, ua, ub, h, substeps)[-1]
+
+
+def _linear_input_knots(rhs: Callable, x, ua, ub, h: float, substeps: int) -> list:
+    """The states after each of the ``substeps`` RK4 steps over ``h`` [s]
+    with the inputs linear in time from ``ua`` to ``ub`` (the last is
+    :func:`_linear_input_step`'s result)."""
     hs = h / substeps
+    out = []
     for k in range(substeps):
         t0 = k * hs
 
@@ -172,7 +210,8 @@ def _linear_input_step(rhs: Callable, x, ua, ub, h: float, substeps: int):
             return rhs(xs, (1.0 - w) * ua + w * ub)
 
         x = rk4_step(f, 0.0, x, hs)
-    return x
+        out.append(x)
+    return out
 
 
 def ramp_coefficients(values: np.ndarray, ds_m: float) -> np.ndarray:
@@ -255,6 +294,18 @@ class RoadWindows:
         P_end = np.concatenate([[origin[-1]], ramp_coefficients(np.minimum(env, v_max_mps), _TABLE_DS_M)])
         return P, P_end
 
+    def geometry(self, road: Road, s_root_m: float, s_warm_m: np.ndarray) -> np.ndarray:
+        """(3 points, N) the centreline's x, y [m] and heading [rad] on the
+        windows of :meth:`params` (:func:`ramp_coefficients`; heading
+        continuous across a closed road's start line), for the NLP with obstacles."""
+        origin = s_warm_m - self.behind_m
+        s = s_root_m + origin[:, None] + self.grid_m[None, :]
+        sw = road.wrap_s(s)
+        theta = _unwrapped_theta(road, sw) if road.closed else road.theta(s)
+        x, y = road.xy(sw)
+        tabs = [ramp_coefficients(np.asarray(v, dtype=float), _TABLE_DS_M) for v in (x, y, theta)]
+        return np.vstack([tab[:-1].T for tab in tabs])
+
 
 @dataclasses.dataclass(frozen=True)
 class _Solution:
@@ -310,6 +361,9 @@ class HorizonRefiner:
         self._rollout = self._build_rollout()
         #: The last committed-ready refined solution (warm start of the next cycle on it).
         self._previous: _Solution | None = None
+        self._solver_options, self._compile = opts, compiled
+        #: The NLP with obstacle constraints ``(solver, bounds)``, built on first use (:meth:`_obstacle_nlp`).
+        self._with_obstacles: tuple | None = None
         log.info("refinement NLP: %d variables, %d constraints, built in %.2f s (%s)", nlp["x"].numel(),
                  nlp["g"].numel(), time.perf_counter() - t0, "compiled" if self.compiled else "virtual machine")
 
@@ -346,14 +400,135 @@ class HorizonRefiner:
         ubg_int = [0.0] * nx + [ca.inf] * n_corner + [1.0] * nu
         return self._assemble(interval, lbg_int, ubg_int)
 
-    def _assemble(self, interval: ca.Function, lbg_int: list, ubg_int: list):
+    def _obstacle_nlp(self) -> tuple:
+        """``(solver, bounds)`` of the NLP with obstacle constraints (module
+        doc), built (and compiled, cached on disk) on first use."""
+        if self._with_obstacles is not None:
+            return self._with_obstacles
+        t0 = time.perf_counter()
+        nlp, derivatives, bounds = self._build_obstacle_nlp()
+        compiled = False
+        if self._compile:
+            nlp, derivatives, compiled = self._compiled(nlp, derivatives, "refine_nlp_obstacles")
+        solver = ca.nlpsol("refine_nlp_obstacles", "ipopt", nlp, {**self._solver_options, **derivatives})
+        log.info("refinement NLP with obstacles: %d variables, %d constraints, built in %.2f s (%s)",
+                 nlp["x"].numel(), nlp["g"].numel(), time.perf_counter() - t0,
+                 "compiled" if compiled else "virtual machine")
+        self._with_obstacles = (solver, bounds)
+        return self._with_obstacles
+
+    def _build_obstacle_nlp(self):
+        """The NLP of :meth:`_build_nlp` with, per interval, the obstacle rows
+        of :data:`_OBSTACLE_SLOTS` slots (module doc), after the terminal
+        row; an interval's parameters are its road window, then the
+        centreline tables (:meth:`RoadWindows.geometry`), then the slots'
+        pieces (:func:`planner.road.obstacle_constraints.piece_parameters`)."""
+        veh, rc = self.vehicle, self.cfg
+        h, W = self.h_s, self.windows
+        nx, nu, M = len(FrenetState), len(InputIndex), W.points
+        F = FrenetState
+        K, Vn = _OBSTACLE_SLOTS, _OBSTACLE_VERTICES
+        cover = DiscCover.of(veh.length_m, veh.width_m, _OBSTACLE_DISCS)
+        xs, us = ca.DM(_X_SCALE), ca.DM(_U_SCALE)
+        rate_max = ca.DM(list(self.rate_max))
+        za, zb = ca.SX.sym("za", nx), ca.SX.sym("zb", nx)
+        ua, ub = ca.SX.sym("ua", nu), ca.SX.sym("ub", nu)
+        n_par = W.n_params + 3 * M + K * piece_size(Vn)
+        pw = ca.SX.sym("pw", n_par)
+        o, ck, cl, cr = pw[0], pw[1:1 + M], pw[1 + M:1 + 2 * M], pw[1 + 2 * M:1 + 3 * M]
+        gx, gy, gth = (pw[W.n_params + j * M:W.n_params + (j + 1) * M] for j in range(3))
+        slots = [pw[W.n_params + 3 * M + j * piece_size(Vn):W.n_params + 3 * M + (j + 1) * piece_size(Vn)]
+                 for j in range(K)]
+        at = lambda c, s: ramp_eval(c, o, s, _TABLE_DS_M)    # noqa: E731
+        kappa_at = lambda s: cell_eval(ck, o, s, _TABLE_DS_M)  # noqa: E731
+        Za, Zb, Ua, Ub = za * xs, zb * xs, ua * us, ub * us
+        rhs = lambda z, u: frenet_rhs(veh, self.surface, z, u, kappa_at(z[F.S]))  # noqa: E731
+        knots = _linear_input_knots(rhs, Za, Ua, Ub, h, rc.rk4_substeps)
+        z_end = knots[-1]
+        s_b = Zb[F.S]
+        kap, wl, wr = kappa_at(s_b), at(cl, s_b), at(cr, s_b)
+        corners = corner_offsets(Zb[F.N], Zb[F.XI], kap, veh.length_m, veh.width_m, ops=ca)
+        du = (Ub - Ua) / h / rate_max
+        # The path's points: the nodes, the RK4 sub-steps and Hermite points of (s, n, xi) between them.
+        path = [Za] + knots[:-1] + [Zb]
+        hs = h / rc.rk4_substeps
+
+        def kin(z):                                       # d(s, n, xi)/dt
+            s_dot = z[F.V] * ca.cos(z[F.XI] + z[F.BETA]) / (1.0 - z[F.N] * kappa_at(z[F.S]))
+            return [s_dot, z[F.V] * ca.sin(z[F.XI] + z[F.BETA]), z[F.R] - kappa_at(z[F.S]) * s_dot]
+
+        rates = [kin(z) for z in path]
+        points = []
+        for j in range(len(path) - 1):
+            a, b = path[j], path[j + 1]
+            for q in range(_OBSTACLE_SPLIT):
+                tau = q / _OBSTACLE_SPLIT
+                h00, h10 = 2 * tau ** 3 - 3 * tau ** 2 + 1, tau ** 3 - 2 * tau ** 2 + tau
+                h01, h11 = -2 * tau ** 3 + 3 * tau ** 2, tau ** 3 - tau ** 2
+                points.append([h00 * a[i] + h10 * hs * rates[j][c] + h01 * b[i] + h11 * hs * rates[j + 1][c]
+                               for c, i in enumerate((F.S, F.N, F.XI))])
+        points.append([Zb[F.S], Zb[F.N], Zb[F.XI]])
+        poses = []
+        for s, n, xi in points:
+            th = at(gth, s)
+            cth, sth = ca.cos(th), ca.sin(th)
+            psi = th + xi
+            poses.append((at(gx, s) - n * sth, at(gy, s) + n * cth, ca.cos(psi), ca.sin(psi)))
+        rows = [r for slot in slots for r in clearance_rows(poses, cover, slot, Vn)]
+        g_int = ca.vertcat((Zb - z_end) / xs, *[e for c in corners for e in (wl - c, c + wr)], du, *rows)
+        interval = ca.Function("refine_interval_obstacles", [za, ua, zb, ub, pw], [g_int, ca.sumsqr(du)])
+        n_corner = 2 * len(corners)
+        lbg_int = [0.0] * nx + [rc.road_margin_m] * n_corner + [-1.0] * nu + [_OBSTACLE_MARGIN_M] * len(rows)
+        ubg_int = [0.0] * nx + [ca.inf] * n_corner + [1.0] * nu + [ca.inf] * len(rows)
+        nlp, derivatives, bounds = self._assemble(interval, lbg_int, ubg_int, n_par=n_par, n_obs=len(rows))
+        bounds["obstacle_rows_per_slot"] = len(poses) * len(cover.offsets_m)
+        return nlp, derivatives, bounds
+
+    def _slots(self, road: Road, plan_states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Each interval's obstacle slots for a searched plan (n, 6): the
+        parameters ``(K piece_size, N)`` of the (at most :data:`_OBSTACLE_SLOTS`)
+        pieces nearest to the plan's chord over the interval within
+        :data:`_OBSTACLE_NEAR_M`, far points in the others, and ``(N, K)``
+        True where a slot holds a piece; None if no interval has one."""
+        obstacles = tuple(getattr(road, "obstacles", ()) or ())
+        if not obstacles:
+            return None
+        S, N, m = StateIndex, self.n_intervals, self.out_per_interval
+        pieces = [q for o in obstacles for p in o.pieces() for q in split_piece(p, _OBSTACLE_VERTICES)]
+        nodes = plan_states[np.arange(N + 1) * m]
+        a, b = nodes[:-1, [S.X, S.Y]], nodes[1:, [S.X, S.Y]]
+        ab = b - a
+        L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+        gaps = np.empty((N, len(pieces)))
+        for j, p in enumerate(pieces):
+            t = np.clip(np.einsum("ij,ij->i", p.centre - a, ab) / L2, 0.0, 1.0)
+            gaps[:, j] = np.hypot(*(a + t[:, None] * ab - p.centre).T) - p.bound_m
+        if not np.any(gaps <= _OBSTACLE_NEAR_M):
+            return None
+        K = _OBSTACLE_SLOTS
+        par = np.tile(far_parameters(_OBSTACLE_VERTICES)[:, None], (K, N))
+        used = np.zeros((N, K), dtype=bool)
+        size = piece_size(_OBSTACLE_VERTICES)
+        for k in range(N):
+            near = [j for j in np.argsort(gaps[k], kind="stable") if gaps[k, j] <= _OBSTACLE_NEAR_M][:K]
+            for slot, j in enumerate(near):
+                par[slot * size:(slot + 1) * size, k] = piece_parameters(pieces[j], _OBSTACLE_VERTICES)
+                used[k, slot] = True
+        return par, used
+
+    def _assemble(self, interval: ca.Function, lbg_int: list, ubg_int: list, n_par: int | None = None,
+                  n_obs: int = 0):
         """The horizon NLP from the interval function: N intervals, then the
         terminal speed under the envelope; its gradient, Jacobian and
         Hessian assembled from those of one interval, mapped
-        (:mod:`esm.common.sparse_assembly`)."""
+        (:mod:`esm.common.sparse_assembly`). ``n_par``: parameters of an
+        interval (default a road window's); the last ``n_obs`` rows of the
+        interval function (obstacle rows) go after the terminal row, interval
+        by interval."""
         veh, rc = self.vehicle, self.cfg
         N, W = self.n_intervals, self.windows
         nx, nu, M = len(FrenetState), len(InputIndex), W.points
+        n_par = W.n_params if n_par is None else n_par
         F = FrenetState
         xs = ca.DM(_X_SCALE)
         # Local variables of an interval, v = [z_a, u_a, z_b, u_b], and their global positions.
@@ -364,10 +539,11 @@ class HorizonRefiner:
                          off_u + (k[None, :] + 1) * nu + np.arange(nu)[:, None]])
         nv, nw = idx.shape[0], off_u + nu * (N + 1)
         v = ca.SX.sym("v", nv)
-        pw = ca.SX.sym("pw", W.n_params)
+        pw = ca.SX.sym("pw", n_par)
         g_k, c_k = interval(v[:nx], v[nx:nx + nu], v[nx + nu:2 * nx + nu], v[2 * nx + nu:], pw)
-        ng = g_k.numel()
-        sigma, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", ng)
+        ng_all = g_k.numel()
+        ng = ng_all - n_obs
+        sigma, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", ng_all)
         jac_k = ca.jacobian(g_k, v)
         hess_k = ca.triu(ca.hessian(sigma * rc.w_rate_m * c_k + ca.dot(lam, g_k), v)[0])
         fn = {"g": ca.Function("refine_g", [v, pw], [g_k, c_k]),
@@ -384,13 +560,16 @@ class HorizonRefiner:
                 "hess": ca.Function("refine_term_hess", [zt, pe, lam_t], [ca.vertcat(*hess_t.nonzeros())])}
         # Global symbols.
         w = ca.MX.sym("w", nw)
-        P = ca.MX.sym("p", W.n_params * N + 1 + M)
-        Pw = ca.reshape(P[:W.n_params * N], W.n_params, N)
-        pe_g = P[W.n_params * N:]
+        P = ca.MX.sym("p", n_par * N + 1 + M)
+        Pw = ca.reshape(P[:n_par * N], n_par, N)
+        pe_g = P[n_par * N:]
         V = ca.reshape(w[idx.T.ravel().tolist()], nv, N)
         zN = w[N * nx:(N + 1) * nx]
         G, C = fn["g"].map(N)(V, Pw)
-        g = ca.vertcat(ca.vec(G), fn_t["g"](zN, pe_g))
+        if n_obs:
+            g = ca.vertcat(ca.vec(G[:ng, :]), fn_t["g"](zN, pe_g), ca.vec(G[ng:, :]))
+        else:
+            g = ca.vertcat(ca.vec(G), fn_t["g"](zN, pe_g))
         i_sN = N * nx + F.S
         # Progress at the end, plus w_mean_progress times its mean over the
         # nodes (linear in w: a constant gradient, no Hessian).
@@ -403,9 +582,11 @@ class HorizonRefiner:
         jr, jc = (np.asarray(a) for a in jac_k.sparsity().get_triplet())
         kk = np.repeat(k, len(jr))
         tr, tc = (np.asarray(a) for a in jac_t.sparsity().get_triplet())
-        rows = np.concatenate([kk * ng + np.tile(jr, N), ng * N + tr])
+        r_loc = np.tile(jr, N)
+        r_glob = np.where(r_loc < ng, kk * ng + r_loc, ng * N + 1 + kk * n_obs + (r_loc - ng))
+        rows = np.concatenate([r_glob, ng * N + tr])
         cols = np.concatenate([idx[np.tile(jc, N), kk], N * nx + tc])
-        jac_sp, jac_pos, jac_nnz = ccs_union(ng * N + 1, nw, rows, cols)
+        jac_sp, jac_pos, jac_nnz = ccs_union(ng * N + 1 + n_obs * N, nw, rows, cols)
         JV = ca.vertcat(ca.vec(fn["jac"].map(N)(V, Pw)), fn_t["jac"](zN, pe_g))
         order = np.empty(jac_nnz, dtype=int)
         order[jac_pos] = np.arange(len(jac_pos))            # no duplicates: a permutation
@@ -419,8 +600,11 @@ class HorizonRefiner:
         gj = np.concatenate([gj, N * nx + thc])
         hess_sp, hess_pos, hess_nnz = ccs_union(nw, nw, np.minimum(gi, gj), np.maximum(gi, gj))
         s_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", ng * N + 1)
-        HV = ca.vertcat(ca.vec(fn["hess"].map(N)(V, Pw, ca.repmat(s_f, 1, N), ca.reshape(lam_g[:ng * N], ng, N))),
+        lam_g = ca.MX.sym("lam_g", ng * N + 1 + n_obs * N)
+        lam_k = ca.reshape(lam_g[:ng * N], ng, N)
+        if n_obs:
+            lam_k = ca.vertcat(lam_k, ca.reshape(lam_g[ng * N + 1:], n_obs, N))
+        HV = ca.vertcat(ca.vec(fn["hess"].map(N)(V, Pw, ca.repmat(s_f, 1, N), lam_k)),
                         fn_t["hess"](zN, pe_g, lam_g[ng * N]))
         hess_l = ca.MX(hess_sp, ca.mtimes(scatter_matrix(hess_pos, hess_nnz), HV))
         derivatives = {
@@ -429,28 +613,28 @@ class HorizonRefiner:
             "hess_lag": ca.Function("nlp_hess_l", [w, P, s_f, lam_g], [hess_l],
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         }
-        lbg = np.concatenate([np.tile(lbg_int, N), [-np.inf]])
-        ubg = np.concatenate([np.tile(ubg_int, N), [0.0]])
+        lbg = np.concatenate([np.tile(lbg_int[:ng], N), [-np.inf], np.tile(lbg_int[ng:], N)])
+        ubg = np.concatenate([np.tile(ubg_int[:ng], N), [0.0], np.tile(ubg_int[ng:], N)])
         # Bounds of the physical variables (progress and the root's are set per solve).
         x_lo = np.array([-np.inf, -50.0, -math.pi, veh.v_min_mps + _V_FLOOR_MPS, -rc.beta_max_rad, -5.0])
         x_hi = np.array([np.inf, 50.0, math.pi, veh.v_max_mps, rc.beta_max_rad, 5.0])
         u_lo = np.array([-veh.delta_max_rad, veh.lam_min])
         u_hi = np.array([veh.delta_max_rad, veh.lam_max])
-        bounds = {"x": (x_lo, x_hi), "u": (u_lo, u_hi), "lbg": lbg, "ubg": ubg}
+        bounds = {"x": (x_lo, x_hi), "u": (u_lo, u_hi), "lbg": lbg, "ubg": ubg, "ng": ng, "n_obs": n_obs}
         return {"x": w, "p": P, "f": f, "g": g}, derivatives, bounds
 
     @staticmethod
-    def _compiled(nlp: dict, derivatives: dict) -> tuple[dict, dict, bool]:
+    def _compiled(nlp: dict, derivatives: dict, name: str = "refine_nlp") -> tuple[dict, dict, bool]:
         """The NLP's functions (objective and constraints, and the three
-        derivative functions) compiled to C in one library (cached on disk)
-        and loaded back; the originals if no library can be built."""
+        derivative functions) compiled to C in one library ``name`` (cached
+        on disk) and loaded back; the originals if no library can be built."""
         fg = ca.Function("nlp_fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
-        gen = ca.CodeGenerator("refine_nlp.c", {"with_header": False})
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         # Its reverse derivative too (named as ca.external looks for it), for
         # the multipliers Ipopt's interface computes at the solution.
         for fn in (fg, fg.reverse(1), *derivatives.values()):
             gen.add(fn)
-        built = compiled_library("refine_nlp", gen.dump(), salt=ca.__version__)
+        built = compiled_library(name, gen.dump(), salt=ca.__version__)
         if built.library is None:
             log.warning("refinement NLP runs in CasADi's virtual machine (%s)", built.reason)
             return nlp, derivatives, False
@@ -538,11 +722,15 @@ class HorizonRefiner:
         z[:, F.BETA] = plan_states[idx, S.BETA]
         z[:, F.R] = plan_states[idx, S.R]
         u = plan_inputs[idx].copy()
+        if getattr(road, "obstacles", ()):
+            self._obstacle_nlp()            # built at the first refinement on such a road, not mid-lap
+        slots = self._slots(road, plan_states)
+        solver, bounds = (self.solver, self._bounds) if slots is None else self._obstacle_nlp()
         warm_z, warm_u, lam_x0, lam_g0 = z.copy(), u.copy(), None, None
         if previous is not None:
-            warm_z, warm_u, lam_x0, lam_g0 = self._shifted(previous, z, u)
-        x_lo, x_hi = (np.tile(b, (N + 1, 1)) for b in self._bounds["x"])
-        u_lo, u_hi = (np.tile(b, (N + 1, 1)) for b in self._bounds["u"])
+            warm_z, warm_u, lam_x0, lam_g0 = self._shifted(previous, z, u, bounds)
+        x_lo, x_hi = (np.tile(b, (N + 1, 1)) for b in bounds["x"])
+        u_lo, u_hi = (np.tile(b, (N + 1, 1)) for b in bounds["u"])
         x_lo[0] = x_hi[0] = z[0]
         u_lo[0] = u_hi[0] = u[0]
         # The end near the searched plan's end, which has a recovery (the search's terminal requirement).
@@ -565,12 +753,19 @@ class HorizonRefiner:
         ubx = np.concatenate([(z_hi / _X_SCALE).ravel(), (u_hi / _U_SCALE).ravel()])
         x0 = np.concatenate([(warm_z / _X_SCALE).ravel(), (warm_u / _U_SCALE).ravel()])
         P, P_end = self.windows.params(road, s_root, warm_z[:, F.S], envelope_mps, self.vehicle.v_max_mps)
+        lbg = self._corner_margins(road, s_root, z, bounds)
+        if slots is not None:
+            par, used = slots
+            P = np.vstack([P, self.windows.geometry(road, s_root, warm_z[:, F.S]), par])
+            per = bounds["obstacle_rows_per_slot"]
+            obs = np.where(np.repeat(used, per, axis=1), _OBSTACLE_MARGIN_M, -np.inf)      # (N, K per)
+            lbg[len(lbg) - obs.size:] = obs.ravel()
         p = np.concatenate([P.T.ravel(), P_end])
-        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._corner_margins(road, s_root, z), ubg=self._bounds["ubg"])
+        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=bounds["ubg"])
         if lam_x0 is not None:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
-        sol = self.solver(**args)
-        st = self.solver.stats()
+        sol = solver(**args)
+        st = solver.stats()
         multipliers = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         w = np.asarray(sol["x"]).ravel()
         nz = (N + 1) * len(F)
@@ -579,29 +774,35 @@ class HorizonRefiner:
         u_opt = np.clip(u_opt, u_lo, u_hi)          # Ipopt relaxes bounds by ~1e-8; commands stay inside
         return z_opt, u_opt, str(st.get("return_status", "unknown")), int(st.get("iter_count", -1)), multipliers
 
-    def _corner_margins(self, road: Road, s_root: float, z: np.ndarray) -> np.ndarray:
-        """Lower bounds of the constraints: the corners' margin is
+    def _corner_margins(self, road: Road, s_root: float, z: np.ndarray, bounds: dict | None = None) -> np.ndarray:
+        """Lower bounds of the constraints (of the NLP of ``bounds``, default
+        the one without obstacles): the corners' margin is
         ``refine.road_margin_m``, but at a node where the searched plan
         ``z`` (N+1, 6) comes nearer the edge it is that plan's own clearance
         (a root near the edge would otherwise make the NLP infeasible)."""
+        bounds = self._bounds if bounds is None else bounds
         F, veh = FrenetState, self.vehicle
         s = road.wrap_s(s_root + z[1:, F.S])
         corners = np.array(corner_offsets(z[1:, F.N], z[1:, F.XI], road.kappa(s), veh.length_m, veh.width_m))
         clearance = np.minimum(road.w_left(s) - corners.max(axis=0), corners.min(axis=0) + road.w_right(s))
         margin = np.clip(clearance - 0.01, 0.0, self.cfg.road_margin_m)
-        lbg = self._bounds["lbg"].copy()
+        lbg = bounds["lbg"].copy()
         N = self.n_intervals
-        ng = (len(lbg) - 1) // N
-        block = lbg[:-1].reshape(N, ng)
+        ng = bounds["ng"]
+        block = lbg[:N * ng].reshape(N, ng)
         nx = len(FrenetState)
         block[:, nx:nx + 2 * corners.shape[0]] = margin[:, None]
         return lbg
 
-    def _shifted(self, prev: "_Solution", z: np.ndarray, u: np.ndarray):
+    def _shifted(self, prev: "_Solution", z: np.ndarray, u: np.ndarray, bounds: dict | None = None):
         """Warm start from ``prev`` shifted by its ``shift`` nodes: its nodes
         and multipliers from there (progress counted from the new root), the
         searched plan's nodes ``z``, ``u`` (and zero multipliers) for the
-        last ``shift`` nodes it does not reach."""
+        last ``shift`` nodes it does not reach. The constraint multipliers
+        are laid out for the NLP of ``bounds`` (default the one without
+        obstacles); those of obstacle rows start at zero (the slots hold
+        other pieces from cycle to cycle)."""
+        bounds = self._bounds if bounds is None else bounds
         F, N, j = FrenetState, self.n_intervals, prev.shift
         nx, nu = len(FrenetState), len(InputIndex)
         wz, wu = z.copy(), u.copy()
@@ -612,10 +813,10 @@ class HorizonRefiner:
         lx_u = np.zeros((N + 1, nu))
         pz, pu = prev.lam_x[:(N + 1) * nx].reshape(N + 1, nx), prev.lam_x[(N + 1) * nx:].reshape(N + 1, nu)
         lx_z[1:N + 1 - j], lx_u[1:N + 1 - j] = pz[j + 1:], pu[j + 1:]
-        ng = (len(prev.lam_g) - 1) // N
+        ng = bounds["ng"]
         lg = np.zeros((N, ng))
-        lg[:N - j] = prev.lam_g[:-1].reshape(N, ng)[j:]
-        lam_g = np.concatenate([lg.ravel(), prev.lam_g[-1:]])
+        lg[:N - j] = prev.lam_g[:N * ng].reshape(N, ng)[j:]
+        lam_g = np.concatenate([lg.ravel(), prev.lam_g[N * ng:N * ng + 1], np.zeros(N * bounds["n_obs"])])
         return wz, wu, np.concatenate([lx_z.ravel(), lx_u.ravel()]), lam_g
 
     def _on_previous(self, plan_states: np.ndarray, plan_inputs: np.ndarray) -> "_Solution | None":

@@ -61,6 +61,7 @@ from planner.primitives import Family, PrimitiveBatch, PrimitiveLibrary, StartKe
 from planner.raster import RoadRaster
 from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
+from planner.road.obstacles import SweptCheck, footprint_clearance
 from planner.state import State
 
 log = logging.getLogger(__name__)
@@ -403,15 +404,29 @@ class Planner:
             (default: 2 if the machine has two cores or more, else 1). The
             plans are the same for any number; a process that already runs
             one planner per core (a sweep worker) should pass 1.
+        tracked: the plans are tracked in closed loop by a controller (a
+            plant other than perfect actuation): every primitive after a
+            plan's first keeps ``closed_loop.extra_margin_m`` more clearance
+            from the edges (:attr:`tracking_margin_m`).
     """
 
     def __init__(self, manifold: Manifold, road: Road, vehicle: Vehicle, surface: Surface,
-                 config: PlannerConfig, compiled: bool = True, threads: int | None = None):
+                 config: PlannerConfig, compiled: bool = True, threads: int | None = None,
+                 tracked: bool = False):
         self.manifold = manifold
         self.road = road
         self.vehicle = vehicle
         self.surface = surface
         self.config = config
+        #: Extra clearance [m] beyond the search margin of every primitive
+        #: after a plan's first: ``closed_loop.extra_margin_m`` when the plans are
+        #: tracked in closed loop, else 0. The first primitive starts at the
+        #: measured state, which tracking may have put nearer an edge than
+        #: the last reference: its corners need only stay on the road over its
+        #: first half and keep this clearance over its second (``ramp_m`` of
+        #: :meth:`_children`), so such a root still has children while every
+        #: primitive's end leaves room for the tracking error.
+        self.tracking_margin_m = config.closed_loop.extra_margin_m if tracked else 0.0
         #: Cost and terminal sections as applied (augmentations off: see :func:`planner.costs.active_sections`).
         self.active_costs, self.active_terminal = active_sections(config)
         self.limits = longitudinal_limits(vehicle, surface)
@@ -420,6 +435,10 @@ class Planner:
         self.library = PrimitiveLibrary(manifold, vehicle, surface, config, self.limits, compiled=compiled,
                                         threads=threads)
         self.raster = RoadRaster(road, config.road.raster_cell_m, compiled=compiled)
+        #: The obstacle test of every batch (:class:`planner.road.obstacles.SweptCheck`, keeping
+        #: ``road.road_margin_m`` from every obstacle); None without obstacles (the search as before).
+        self.obstacle_check = (SweptCheck(road.obstacles, vehicle.length_m, vehicle.width_m,
+                                          config.road.road_margin_m) if road.obstacles else None)
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
                                              timing.primitive_duration_s)
@@ -506,21 +525,41 @@ class Planner:
         return Xc, Yc, e_min
 
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,
-                  prune_env: EnvelopeBound | None, prune_lateral: bool) -> tuple[int, Children | None]:
+                  prune_env: EnvelopeBound | None, prune_lateral: bool,
+                  extra_m: float = 0.0, ramp_m: float = 0.0) -> tuple[int, Children | None]:
         """The children of start ``key`` placed at ``pose``: the road check
         (footprint within the search margin at every check sub-step), then the
         prunes of the children that are as good as off the road: heading for
         an edge faster than they can turn away (``prune_lateral``), or above
         the braking envelope ``prune_env``, so unable to slow down for the
         next corner even braking flat out. Returns the number of children
-        tried and the survivors (None if none)."""
+        tried and the survivors (None if none). ``extra_m``: clearance [m]
+        on top of the search margin (:attr:`tracking_margin_m` below the root).
+
+        ``ramp_m`` > 0 (the root's children in closed loop): the clearance
+        ramps up within the primitive instead. Over its first half the
+        corners need only stay on the road (the stray between checks, no
+        margin), since the root is the measured car, which tracking may have
+        put nearer an edge than any margin; over its second half they keep
+        the search margin plus ``ramp_m``, so that the primitive's end, the
+        next plan's root, leaves room for the tracking error again."""
         batch = self.library.batch(key)
         n_tried = len(batch)
         if n_tried == 0:
             return 0, None
         x0, y0, psi0, s0 = pose
         Xc, Yc, e_min = self._place(batch, x0, y0, psi0)
-        rows = np.flatnonzero(e_min >= self.required_clearance_m(batch))
+        need = self.required_clearance_m(batch)
+        if ramp_m > 0.0:
+            k_half = 4 * (batch.xc_m.shape[1] // 2)          # the corners of the second half's sub-steps
+            c0, s0n = math.cos(psi0), math.sin(psi0)
+            e_late = self.raster.placed_min_edge(x0, y0, c0, s0n, batch.corner_x_m[:, k_half:],
+                                                 batch.corner_y_m[:, k_half:])
+            rows = np.flatnonzero((e_min >= need - self.config.road.road_margin_m) & (e_late >= need + ramp_m))
+        else:
+            rows = np.flatnonzero(e_min >= need + extra_m)
+        if len(rows) and self.obstacle_check is not None:
+            rows = rows[self.obstacle_check.clear(batch, rows, x0, y0, psi0, extra_m)]
         if len(rows) == 0:
             return n_tried, None
         xe, ye = Xc[rows, -1], Yc[rows, -1]
@@ -572,7 +611,8 @@ class Planner:
         for _ in range(term.failsafe_depth):
             nxt = []
             for p, k in frontier:
-                children = self._children(p, k, self.envelope_bound, prune_lateral=False)[1]
+                children = self._children(p, k, self.envelope_bound, prune_lateral=False,
+                                          extra_m=self.tracking_margin_m)[1]
                 if children is None:
                     continue
                 calm = np.abs(children.beta_rad)
@@ -592,7 +632,8 @@ class Planner:
         """True if at least one primitive from ``key`` at ``pose`` keeps the
         footprint on the road (with the search margin) and, with
         ``prune_env``, ends within the braking envelope."""
-        return self._children(pose, key, prune_env, prune_lateral=False)[1] is not None
+        return self._children(pose, key, prune_env, prune_lateral=False,
+                              extra_m=self.tracking_margin_m)[1] is not None
 
     def _cell_keys(self, children: Children, depth: int, s_root: float, psi_root: float) -> list[int]:
         """Packed grid cells (depth, s, d, psi, v, beta, r) of the children;
@@ -696,8 +737,14 @@ class Planner:
             return self.has_recovery((float(x[S.X]), float(x[S.Y]), float(x[S.PSI]), s_m), key)
 
         def on_road(x: np.ndarray, s_hint: np.ndarray) -> np.ndarray:
-            return road.footprint_on_road(x[:, S.X], x[:, S.Y], x[:, S.PSI], veh.length_m, veh.width_m,
-                                          s_hint=road.wrap_s(s_hint))
+            ok = road.footprint_on_road(x[:, S.X], x[:, S.Y], x[:, S.PSI], veh.length_m, veh.width_m,
+                                        s_hint=road.wrap_s(s_hint))
+            # The refinement's obstacle rows hold on its NLP path; what is
+            # committed is the rollout, so it is checked exactly here as well.
+            if road.obstacles:
+                ok = ok & (footprint_clearance(road.obstacles, x[:, S.X], x[:, S.Y], x[:, S.PSI], veh.length_m,
+                                               veh.width_m, horizon_m=1.0) > 0.0)
+            return ok
 
         envelope = self.envelope_bound.envelope_mps if self.envelope_bound is not None else None
         out = self.refiner.refine(road, plan.states, plan.inputs, plan.s_m, plan.d_m, envelope_mps=envelope,
@@ -758,8 +805,11 @@ class Planner:
                 s_root: float, psi_root: float) -> None:
         """Generate the children of node ``nid``, cost them and record them."""
         nodes = run.nodes
+        root = nodes.depth[nid] == 0
         n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
-                                           self.active_costs.prune_lateral)
+                                           self.active_costs.prune_lateral,
+                                           extra_m=0.0 if root else self.tracking_margin_m,
+                                           ramp_m=self.tracking_margin_m if root else 0.0)
         run.evaluated += n_tried
         if children is None:
             return

@@ -300,16 +300,28 @@ class EstimatorNoise:
     measurement noise is the plant's ``noise_sigma``, known to the
     controller). Larger values trust the measurements more.
 
+    The defaults are 0.3 x the first ones (0.01 m, 0.002 rad, 0.02 m/s,
+    0.004 rad, 0.01 rad/s). With those the filter followed the measurements
+    so closely that the LQR's high gains turned the noise into steering:
+    measured under ``lagged`` on Oschersleben, the car ended a primitive up
+    to 0.14 m (median 0.02 m) off its reference, against 0.05 m (0.013 m)
+    with these, and without noise the error is 0.003 m.
+
     Attributes:
-        x_m, y_m [m], psi_rad [rad], v_mps [m/s], beta_rad [rad], yaw_rate_radps [rad/s].
+        x_m: position x [m].
+        y_m: position y [m].
+        psi_rad: yaw angle [rad].
+        v_mps: speed [m/s].
+        beta_rad: side-slip [rad].
+        yaw_rate_radps: yaw rate [rad/s].
     """
 
-    x_m: float = 0.01
-    y_m: float = 0.01
-    psi_rad: float = 0.002
-    v_mps: float = 0.02
-    beta_rad: float = 0.004
-    yaw_rate_radps: float = 0.01
+    x_m: float = 0.003
+    y_m: float = 0.003
+    psi_rad: float = 0.0006
+    v_mps: float = 0.006
+    beta_rad: float = 0.0012
+    yaw_rate_radps: float = 0.003
 
     def variances(self) -> np.ndarray:
         """(6,) the variances, ordered as :class:`esm.model.StateIndex`."""
@@ -323,6 +335,7 @@ class _ExecLog:
     step_ms: list[float] = dataclasses.field(default_factory=list)
     saturated: list[bool] = dataclasses.field(default_factory=list)
     riccati_ms: list[float] = dataclasses.field(default_factory=list)
+    realise_ms: list[float] = dataclasses.field(default_factory=list)
 
 
 class TrackingExecutor:
@@ -497,6 +510,36 @@ class TrackingExecutor:
             c, _ = self.controller.command(self.gains, k, np.concatenate([x, a, *pending]))
             acting = through_dead_time(pending, c)
         return x
+
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
+        car would drive it under this controller: from the plan's first
+        state, the nominal model with the plant's known actuators (lags, rate
+        limit, dead time) and the LQR of the plan in the loop. Returns the
+        states (N, 6) and the applied inputs (N, 2) at the samples: a
+        reference that the model reproduces (a full reference), unlike a plan
+        whose states the primitives' inputs only approximate (the ESM
+        family's are 0.1-0.2 m off after a primitive). The rollout's cost is
+        one LQR design and N nominal steps."""
+        t0 = time.perf_counter()
+        gains = self.controller.design(t_s, states, inputs)
+        _, w = self.controller.reference(inputs)
+        d = self.controller.delay
+        n = len(t_s)
+        xs, us = np.empty((n, N_STATES)), np.empty((n, N_INPUTS))
+        x, a = np.asarray(states[0], dtype=float).copy(), np.asarray(inputs[0], dtype=float).copy()
+        pending = deque(w[min(j, n - 1)].copy() for j in range(1, d + 1))
+        acting = w[0].copy()
+        xs[0], us[0] = x, a
+        for k in range(1, n):
+            U = actuator_response(a, acting, self._model_t, self.sim.tau, self.sim.rate)
+            x = np.asarray(self._nominal_step(x, U.T)).ravel()
+            a = U[-1]
+            xs[k], us[k] = x, a
+            c, _ = self.controller.command(gains, k, np.concatenate([x, a, *pending]))
+            acting = through_dead_time(pending, c)
+        self.log.realise_ms.append(1e3 * (time.perf_counter() - t0))
+        return xs, us
 
     def stats(self) -> dict[str, float]:
         """Saturation share and timing of the control steps and of the Riccati designs."""

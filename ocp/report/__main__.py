@@ -1,9 +1,10 @@
 """``python -m ocp.report``: the planner against the minimum-time optimum.
 
-    python -m ocp.report --track NAME|FILE [--v0 MPS] [--s0 M] [--N INT] [--out DIR]
+    python -m ocp.report --track NAME|FILE [--obstacles NAME|FILE] [--v0 MPS] [--s0 M] [--N INT] [--out DIR]
                          [--planner-config YAML] [--config SETTINGS.yaml]
                          [--vehicle NAME|FILE] [--surface NAME|FILE]
                          [--refine-config YAML | --no-refine]
+                         [--export tum|forzaeth[,...]] [--tum-heading north|east]
 
 Drives the planner and solves the OCP on the same scenario, both from arc
 length ``--s0`` on the centreline (default 0; heading along the road, at
@@ -17,7 +18,11 @@ length ``--s0`` on the centreline (default 0; heading along the road, at
 second time with the refinement stage on (``--refine-config``, default the
 shipped ``planner/configs/refine.yaml``): the report shows its lap, ratio
 and corner table beside the first, ``summary.json`` holds them under
-``refined``, and its trajectory is ``refined_trajectory.csv``.
+``refined``, and its trajectory is ``refined_trajectory.csv``. With
+``--export``, the OCP's optimal trajectory (not the planner's laps, whose
+trajectories stay in the CSVs above) also goes to ``DIR/raceline_tum.csv``
+and ``DIR/raceline_states.csv`` (``tum``) and ``DIR/raceline_forzaeth.json``
+(``forzaeth``), when Ipopt solved it; see :mod:`planner.export`.
 Exit codes: 0 written, 1 Ipopt failed on the main solve (report written,
 with the status and no optimum), 2 bad input (nothing written).
 """
@@ -29,7 +34,7 @@ from pathlib import Path
 from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
-from ocp.cli import scenario_parser
+from ocp.cli import scenario_parser, write_ocp_exports
 
 PROG = "ocp.report"
 
@@ -60,11 +65,15 @@ def _body(argv: Sequence[str] | None) -> int:
         load_planner_config(refine_config)          # a bad file is exit 2 before any drive
     comp = run_comparison(args.track, args.v0, args.N, planner_config=args.planner_config, settings=settings,
                           s0_m=args.s0, vehicle=args.vehicle, surface=args.surface, refine_config=refine_config,
-                          guess=args.guess, max_wall_time_s=args.max_wall_time)
+                          guess=args.guess, max_wall_time_s=args.max_wall_time, obstacles=args.obstacles)
     out = args.out if args.out is not None else Path("out") / "report" / str(comp.road.name)
     note = "" if comp.ocp.success else (f"Ipopt did not converge ({comp.ocp.status}): "
                                         "there is no optimum to compare against.")
     write_report(comp, out, plots.report_figures(comp), note=note)
+    names = {key: comp.ocp.problem.get(key, {}).get("name", "?") for key in ("vehicle", "surface")}
+    write_ocp_exports(out, comp.ocp, comp.road, args,
+                      f"sbmp ocp.report minimum-time optimum: {comp.road.name}, {names['vehicle']} on "
+                      f"{names['surface']}, {comp.ocp.last_iterate_time_s:.4f} s")
     if not comp.ocp.success:
         print(f"{PROG}: Ipopt failed: {comp.ocp.status} (report without an optimum in {out})", file=sys.stderr)
         return EXIT_SOLVER_FAILED

@@ -1,14 +1,21 @@
 """``python -m ocp.solve``: minimum time of a reference scenario.
 
-    python -m ocp.solve --track NAME|FILE [--v0 MPS] [--N INT] [--out DIR]
+    python -m ocp.solve --track NAME|FILE [--obstacles NAME|FILE] [--v0 MPS] [--N INT] [--out DIR]
                         [--d0 M] [--config SETTINGS.yaml]
                         [--vehicle NAME|FILE] [--surface NAME|FILE]
                         [--guess centreline|profile|planner] [--max-wall-time S]
+                        [--export tum|forzaeth[,...]] [--tum-heading north|east]
 
 Writes ``DIR/summary.json`` (``min_time_s``, ``solver_status``, ``N``,
-``solve_time_s``, ``max_abs_beta_rad``, ...), ``DIR/trajectory.csv``
+``solve_time_s``, ``max_abs_beta_rad``, ..., and on a road with obstacles
+``obstacles``: each one's side, why it was chosen and the solution's
+clearance from it, and ``obstacle_clearance_m``, the smallest at the nodes,
+``obstacle_clearance_between_m``, between them), ``DIR/trajectory.csv``
 (:meth:`planner.trajectory.Trajectory.to_csv`), ``DIR/mesh.csv`` and
-``DIR/problem.json``; default ``DIR`` is ``out/ocp/<track>``. Exit codes:
+``DIR/problem.json``; default ``DIR`` is ``out/ocp/<track>``. With
+``--export``, a solved OCP's trajectory also goes to ``DIR/raceline_tum.csv``
+and ``DIR/raceline_states.csv`` (``tum``) and ``DIR/raceline_forzaeth.json``
+(``forzaeth``); see :mod:`planner.export`. Exit codes:
 0 solved, 1 Ipopt failed (its status on stderr; no trajectory written),
 2 bad input (one line on stderr, nothing written).
 """
@@ -20,7 +27,7 @@ from pathlib import Path
 from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
-from ocp.cli import planner_warm_start, scenario_parser, with_car_and_surface, with_solve_flags
+from ocp.cli import planner_warm_start, scenario_parser, with_car_and_surface, with_solve_flags, write_ocp_exports
 
 PROG = "ocp.solve"
 
@@ -41,13 +48,17 @@ def _body(argv: Sequence[str] | None) -> int:
     args = parser().parse_args(argv)
     settings = load_settings(args.config) if args.config is not None else None
     problem = scenario(args.track, v0_mps=args.v0, n_intervals=args.N, d0_m=args.d0, settings=settings,
-                       s0_m=args.s0)
+                       s0_m=args.s0, obstacles=args.obstacles)
     problem = with_solve_flags(with_car_and_surface(problem, args.vehicle, args.surface), args.guess,
                                args.max_wall_time)
-    warm = planner_warm_start(problem, args.track, args.vehicle, args.surface) if args.guess == "planner" else None
+    warm = (planner_warm_start(problem, args.track, args.vehicle, args.surface, args.obstacles)
+            if args.guess == "planner" else None)
     result = solve(problem, warm_start=warm)
     out = args.out if args.out is not None else Path("out") / "ocp" / str(problem.road.name)
     save_result(result, out)
+    write_ocp_exports(out, result, problem.road, args,
+                      f"sbmp ocp.solve minimum-time optimum: {problem.road.name}, {problem.vehicle.name} on "
+                      f"{problem.surface.name}, {result.last_iterate_time_s:.4f} s")
     if not result.success:
         hint = (f": no trajectory of {problem.vehicle.name} on {problem.surface.name} from v0 = "
                 f"{problem.start.v_mps:g} m/s stays on the road (the scenario is infeasible on this surface, "
@@ -55,9 +66,14 @@ def _body(argv: Sequence[str] | None) -> int:
         print(f"{PROG}: Ipopt failed: {result.status} after {result.iterations} iterations{hint} "
               f"(no optimum; see {out / 'summary.json'}); what to try: {result.advice}", file=sys.stderr)
         return EXIT_SOLVER_FAILED
+    clear = ""
+    if result.obstacle_clearance_m is not None:
+        passed = ", ".join(f"{o['obstacle']} on the {o['side']}" for o in result.obstacles)
+        clear = (f"; obstacles passed {passed or '(none in the window)'}, smallest clearance "
+                 f"{min(result.obstacle_clearance_m, result.obstacle_clearance_between_m):.3f} m")
     print(f"{PROG}: {problem.road.name} ({problem.vehicle.name} on {problem.surface.name}): minimum time "
           f"{result.min_time_s:.4f} s ({result.status}, N = {problem.n_intervals}, {result.iterations} iterations, "
-          f"build {result.build_time_s:.2f} s, Ipopt {result.solve_time_s:.2f} s); wrote {out}",
+          f"build {result.build_time_s:.2f} s, Ipopt {result.solve_time_s:.2f} s{clear}); wrote {out}",
           file=sys.stderr)
     return EXIT_OK
 

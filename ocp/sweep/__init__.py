@@ -1,10 +1,10 @@
-"""Sweeps: many scenarios (track x surface x vehicle x config x start point)
-driven by the planner, each optionally measured against the OCP, fanned out
-over a Dask cluster.
+"""Sweeps: many scenarios (track x surface x vehicle x config x plant x
+obstacle file x start point) driven by the planner, each optionally measured against the
+OCP (solved once per start), fanned out over a Dask cluster.
 
 * :mod:`ocp.sweep.tasks` -- the task list (:func:`build_tasks`, the start
   points, the straight-start rule) and the task itself (:func:`run_task`,
-  one scenario -> one result row);
+  one scenario -> one result row; :func:`ocp_columns`, the OCP of a start);
 * :mod:`ocp.sweep.results` -- the columns, ``results.csv`` (atomic,
   resumable) and ``summary.md``;
 * :mod:`ocp.sweep.runner` -- :func:`run_sweep`: skip what is done, submit the
@@ -19,8 +19,9 @@ OCP solve).
 from ocp.sweep.errors import SweepError
 from ocp.sweep.results import COLUMNS, EXTRA_COLUMNS
 from ocp.sweep.runner import SweepOutcome, SweepProgress, run_sweep
-from ocp.sweep.tasks import (STRAIGHT_KAPPA_1PM, STRAIGHT_LENGTH_M, SweepTask, build_tasks, run_task,
+from ocp.sweep.tasks import (STRAIGHT_KAPPA_1PM, STRAIGHT_LENGTH_M, SweepTask, build_tasks, ocp_columns, run_task,
                              start_points, straight_start)
 
 __all__ = ["COLUMNS", "EXTRA_COLUMNS", "STRAIGHT_KAPPA_1PM", "STRAIGHT_LENGTH_M", "SweepError", "SweepOutcome",
-           "SweepProgress", "SweepTask", "build_tasks", "run_sweep", "run_task", "start_points", "straight_start"]
+           "SweepProgress", "SweepTask", "build_tasks", "ocp_columns", "run_sweep", "run_task", "start_points",
+           "straight_start"]

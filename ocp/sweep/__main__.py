@@ -1,12 +1,15 @@
 """``python -m ocp.sweep``: many scenarios on a Dask cluster.
 
-    python -m ocp.sweep --tracks T1,T2 [--surfaces S1,S2] [--vehicles V1] [--configs F1,F2]
+    python -m ocp.sweep --tracks T1,T2 [--surfaces S1,S2] [--vehicles V1] [--configs F1,F2] [--plants P1,P2]
+                        [--obstacles F1,F2|none]
                         [--starts N] [--straight-starts] [--v0 MPS] [--ocp] [--N INT] [--ocp-config YAML]
                         [--scheduler ADDRESS | --workers N] [--esm-cache DIR] [--retry-errors] [--dry-run]
                         --out DIR
 
-One task per track x surface x vehicle x config x start point; each drives
-the planner once (and with ``--ocp`` solves the OCP from the same start).
+One task per track x surface x vehicle x config x plant x obstacle file x
+start point; each drives the planner once (and with ``--ocp`` the OCP from
+the same start is solved, once per start and obstacle file whatever the
+configs and plants).
 Writes ``DIR/results.csv`` row by row (a rerun with the same ``--out`` skips
 the rows already there), then ``DIR/summary.md`` and the pictures. Progress
 goes to stderr. Exit codes: 0 done, 1 done but some task raised (its row has
@@ -47,6 +50,12 @@ def parser() -> argparse.ArgumentParser:
                     help="vehicle names or YAML files (default reference_car)")
     ap.add_argument("--configs", type=_list, default=["default"], metavar="F1,F2",
                     help="planner config files or names in planner/configs (default: default)")
+    ap.add_argument("--plants", type=_list, default=["ideal"], metavar="P1,P2",
+                    help="the true car: plant names in planner/plants (ideal, lagged, mismatch_...) or plant "
+                         "YAML files (default ideal: perfect actuation); any other plant is tracked in closed loop")
+    ap.add_argument("--obstacles", type=_list, default=["none"], metavar="F1,F2",
+                    help="obstacle sidecar files (or names of shipped ones in tracks/obstacles/), each added to "
+                         "every track's own obstacles, or 'none' (default none: the tracks' own only)")
     ap.add_argument("--starts", type=int, default=1, metavar="N",
                     help="start points per closed lap, s0 = k L / N (default 1); an open road starts at 0 only")
     ap.add_argument("--straight-starts", action="store_true",
@@ -82,6 +91,12 @@ def _progress_line(p) -> str:
         what = f"error: {r['error']}"
     else:
         what = r["status"] + (f" {float(r['finish_time_s']):.2f} s" if r["finish_time_s"] else "")
+        if r.get("reason"):
+            what += f" ({r['reason']})"
+        elif r.get("end_s_m"):
+            what += f" at s = {float(r['end_s_m']):.1f} m"
+        if r.get("lateral_error_rms_m"):
+            what += f", lateral error rms {float(r['lateral_error_rms_m']):.3f} m"
         if r.get("ocp_status"):
             what += f", OCP {float(r['ocp_time_s']):.2f} s" if r["ocp_time_s"] else f", OCP {r['ocp_status']}"
         if r["ratio"]:
@@ -94,10 +109,11 @@ def _progress_line(p) -> str:
 
 
 def _dry_run(tasks) -> None:
-    print("task  track  surface  vehicle  config  s0_nominal_m  s0_m  v0_mps  ocp")
+    print("task  track  surface  vehicle  config  s0_nominal_m  s0_m  v0_mps  ocp  plant  obstacles")
     for i, t in enumerate(tasks):
         print(f"{i:4d}  {t.track_name}  {t.surface_name}  {t.vehicle_name}  {t.config_name}  "
-              f"{t.s0_nominal_m:.3f}  {t.s0_m:.3f}  {t.v0_mps:g}  {'yes' if t.ocp else 'no'}")
+              f"{t.s0_nominal_m:.3f}  {t.s0_m:.3f}  {t.v0_mps:g}  {'yes' if t.ocp else 'no'}  {t.plant_name}  "
+              f"{t.obstacles_name}")
 
 
 def _body(argv: Sequence[str] | None) -> int:
@@ -112,7 +128,8 @@ def _body(argv: Sequence[str] | None) -> int:
         raise SweepError(f"--workers must be >= 1, got {args.workers}")
     tasks = build_tasks(args.tracks, surfaces=args.surfaces, vehicles=args.vehicles, configs=args.configs,
                         starts=args.starts, v0_mps=args.v0, straight_starts=args.straight_starts, ocp=args.ocp,
-                        n_intervals=args.N, ocp_settings=args.ocp_config, cache_dir=args.esm_cache)
+                        n_intervals=args.N, ocp_settings=args.ocp_config, cache_dir=args.esm_cache,
+                        plants=args.plants, obstacles=args.obstacles)
     if args.dry_run:
         _dry_run(tasks)
         return EXIT_OK

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from esm.common.atomic_write import write_bytes  # noqa: E402
-from ocp.sweep.results import number  # noqa: E402
+from ocp.sweep.results import DEFAULT_PLANT, number  # noqa: E402
 
 
 def _png(fig: Any) -> bytes:
@@ -38,18 +38,23 @@ def _done(r: Mapping[str, str]) -> bool:
 
 def ratio_along_lap(rows: Sequence[Mapping[str, str]], track: str) -> bytes:
     """Ratio (planner lap / OCP lap) against s0 [m] on one track, a line per
-    surface / vehicle / config; starts that did not complete are crosses at
-    the bottom. Without any ratio, the lap time [s] instead."""
+    surface / vehicle / config (/ plant, where a plant other than ``ideal``
+    was swept); starts that did not complete are crosses at the bottom.
+    Without any ratio, the lap time [s] instead."""
     sel = [r for r in rows if r["track"] == track]
     use_ratio = any(number(r["ratio"]) is not None for r in sel)
     col, label = ("ratio", "lap time / OCP lap time") if use_ratio else ("finish_time_s", "lap time (s)")
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    combos = list(dict.fromkeys((r["surface"], r["vehicle"], r["config"]) for r in sel))
+    with_plant = any((r.get("plant") or DEFAULT_PLANT) != DEFAULT_PLANT for r in sel)
+
+    def combo_of(r: Mapping[str, str]) -> tuple:
+        return (r["surface"], r["vehicle"], r["config"]) + ((r.get("plant") or DEFAULT_PLANT,) if with_plant else ())
+
+    combos = list(dict.fromkeys(combo_of(r) for r in sel))
     ys = [number(r[col]) for r in sel if number(r[col]) is not None]
     floor = min(ys) if ys else 0.0
     for combo in combos:
-        pts = sorted((number(r["s0_m"]), number(r[col]), _done(r)) for r in sel
-                     if (r["surface"], r["vehicle"], r["config"]) == combo)
+        pts = sorted((number(r["s0_m"]), number(r[col]), _done(r)) for r in sel if combo_of(r) == combo)
         good = [(s, y) for s, y, ok in pts if ok and y is not None]
         name = " / ".join(combo)
         line, = ax.plot([p[0] for p in good], [p[1] for p in good], "o-", label=name)

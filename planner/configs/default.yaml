@@ -111,6 +111,12 @@ road:                          # the road as the search sees it
   road_margin_m: 0.05          # [m] footprint corners stay this far inside the edges while searching
   raster_cell_m: 0.5           # [m] cell of the road raster used by the search
 
+closed_loop:                   # planning for a tracked plant (--plant other than ideal); unused with perfect actuation
+  extra_margin_m: 0.25         # [m] extra clearance after a plan's first primitive: room for the tracking error
+  steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit
+  transient_beta_max_rad: 1.0  # [rad] transient children ending beyond this |beta| are dropped (1.3 without a plant)
+  beta_max_rad: 1.3            # [rad] a plan whose realisation (as the controller would drive it) goes beyond is not committed
+
 refine:                        # refinement of each searched plan into a locally optimal one (planner/refine.py)
   enabled: false               # the search always runs first; true = also solve the horizon NLP from its plan
   interval_s: 0.2              # [s] shooting interval (inputs linear in time between the nodes)

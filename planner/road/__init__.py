@@ -4,7 +4,7 @@ A road is a centreline parametrised by arc length ``s`` [m] with a left and a
 right width [m] (MODEL.md section 3); ``d`` [m] is the lateral offset, left
 positive. Enter through :func:`load_road` (a shipped name or a ``.yaml`` /
 ``.csv`` path). The package, one job a module (imports point one way:
-``footprint <- frenet <- segments, tum_csv <- loader <- this``):
+``footprint <- frenet <- obstacles <- segments, tum_csv <- loader <- this``):
 
 * :mod:`planner.road.footprint` -- the footprint rule (corners, on-road test,
   edge distance) and the OCP's closed-form corner offsets, one corner
@@ -15,13 +15,21 @@ positive. Enter through :func:`load_road` (a shipped name or a ``.yaml`` /
   types against;
 * :mod:`planner.road.segments` -- segment YAML tracks (straights and arcs);
 * :mod:`planner.road.tum_csv` -- TUM racetrack-database CSV tracks;
+* :mod:`planner.road.obstacles` -- static obstacles (circles, rectangles,
+  polygons): their strict loading, exact distances from the footprint, and
+  the search's swept test;
+* :mod:`planner.road.obstacle_constraints` -- the obstacles as smooth CasADi
+  constraints on a disc cover of the car, shared by the OCP and the
+  refinement (imported by them only, not by this package);
 * :mod:`planner.road.loader` -- :func:`load_road` and the shipped tracks folder.
 """
 from __future__ import annotations
 
 from planner.road.footprint import CORNER_SIGNS, corner_offsets
 from planner.road.frenet import NODE_SPACING_M, OPEN_EXTENSION_M, Road, RoadSample
-from planner.road.loader import TRACKS_DIR, load_road, shipped_tracks
+from planner.road.loader import OBSTACLES_DIR, TRACKS_DIR, load_road, shipped_obstacle_files, shipped_tracks
+from planner.road.obstacles import (Circle, Obstacle, Polygon, Rectangle, footprint_clearance, load_obstacles,
+                                    parse_obstacles)
 from planner.road.protocol import RoadLike
 from planner.road.segments import (CLOSURE_TOL_DEG, CLOSURE_TOL_M, load_segment_yaml,
                                    road_from_segments, straight_road)
@@ -30,7 +38,9 @@ from planner.road.tum_csv import (CSV_SMOOTHING_RMS_M, CSV_SPLINE_DEGREE, MAX_IN
 
 __all__ = [
     "CLOSURE_TOL_DEG", "CLOSURE_TOL_M", "CORNER_SIGNS", "CSV_SMOOTHING_RMS_M", "CSV_SPLINE_DEGREE",
-    "MAX_INNER_WIDTH_OF_RADIUS", "NODE_SPACING_M", "OPEN_EXTENSION_M", "TRACKS_DIR", "TUM_HEADER",
-    "Road", "RoadLike", "RoadSample", "corner_offsets", "load_csv", "load_road", "load_segment_yaml",
-    "read_tum_csv", "road_from_points", "road_from_segments", "shipped_tracks", "straight_road",
+    "MAX_INNER_WIDTH_OF_RADIUS", "NODE_SPACING_M", "OBSTACLES_DIR", "OPEN_EXTENSION_M", "TRACKS_DIR", "TUM_HEADER",
+    "Circle", "Obstacle", "Polygon", "Rectangle", "Road", "RoadLike", "RoadSample", "corner_offsets",
+    "footprint_clearance", "load_csv", "load_obstacles", "load_road", "load_segment_yaml", "parse_obstacles",
+    "read_tum_csv", "road_from_points", "road_from_segments", "shipped_obstacle_files", "shipped_tracks",
+    "straight_road",
 ]

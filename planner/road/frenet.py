@@ -31,6 +31,7 @@ of :class:`Road`; the builders live in :mod:`planner.road.segments` and
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -98,6 +99,9 @@ class Road:
         source: file the road was read from ("" if built in code).
         fit_rms_m, fit_max_m: for CSV tracks, RMS and largest distance of the
             smoothed centreline from the file's points [m] (0 otherwise).
+        obstacles: the static obstacles on the road, resolved into x, y
+            (:mod:`planner.road.obstacles`; an empty tuple by default). A
+            loader attaches them with :meth:`with_obstacles`.
 
     Args (constructor):
         s_m: stations of the nodes ``i = 0 .. n`` [m], increasing; closed
@@ -127,6 +131,7 @@ class Road:
         self.source = source
         self.fit_rms_m = float(fit_rms_m)
         self.fit_max_m = float(fit_max_m)
+        self.obstacles: tuple = ()
         arrays = [np.ascontiguousarray(a, dtype=float) for a in
                   (s_m, x_m, y_m, theta_rad, kappa_1pm, w_left_m, w_right_m)]
         self._sn, self._xn, self._yn, self._thn, self._kn, self._wln, self._wrn = arrays
@@ -557,6 +562,13 @@ class Road:
         smp = self.sample(NODE_SPACING_M)
         w = smp.w_left_m + smp.w_right_m
         return float(w.min()), float(w.max())
+
+    def with_obstacles(self, obstacles) -> "Road":
+        """A copy of this road (sharing its node arrays) that carries
+        ``obstacles`` (:mod:`planner.road.obstacles` shapes) instead of its own."""
+        twin = copy.copy(self)
+        twin.obstacles = tuple(obstacles)
+        return twin
 
     def __repr__(self) -> str:
         return (f"Road(name={self.name!r}, closed={self.closed}, length_m={self.length_m:.3f}, "

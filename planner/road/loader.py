@@ -1,7 +1,8 @@
 """Loading a track by name or path, and where the shipped tracks live.
 
 Everything that knows the location of the shipped track files is in this
-module (:data:`TRACKS_DIR`, :func:`shipped_tracks`, :func:`load_road`).
+module (:data:`TRACKS_DIR`, :func:`shipped_tracks`, :func:`load_road`, and
+the obstacle sidecar files of :data:`OBSTACLES_DIR`).
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 from esm.common.strict_yaml import resolve_named_file
 from planner.errors import RoadError
 from planner.road.frenet import Road
+from planner.road.obstacles import load_obstacles
 from planner.road.segments import load_segment_yaml, road_errors
 from planner.road.tum_csv import load_csv
 
@@ -36,13 +38,38 @@ def shipped_tracks() -> list[str]:
     return sorted({p.stem for p in TRACKS_DIR.glob("*.yaml")} | {p.stem for p in TRACKS_DIR.glob("*.csv")})
 
 
-def load_road(name_or_path: str | Path) -> Road:
+OBSTACLES_DIR = TRACKS_DIR / "obstacles"
+"""Folder of the shipped obstacle sidecar files (not tracks: :func:`shipped_tracks` does not list them)."""
+
+
+def shipped_obstacle_files() -> list[str]:
+    """Names of the shipped obstacle sidecar files (``tracks/obstacles/*.yaml``)."""
+    return sorted(p.stem for p in OBSTACLES_DIR.glob("*.yaml"))
+
+
+def load_road(name_or_path: str | Path, obstacles: str | Path | None = None) -> Road:
     """Load a track: a shipped name (``"uturn"``) or a path to a ``.yaml`` /
     ``.yml`` segment file or a ``.csv`` point file.
 
+    ``obstacles``: an obstacle sidecar file (a path, or the name of a file
+    of :data:`OBSTACLES_DIR`) whose obstacles the road carries in
+    :attr:`Road.obstacles`, after those of a segment file's own
+    ``obstacles:`` list (:mod:`planner.road.obstacles`).
+
     Raises:
-        RoadError: unknown name, missing file, wrong suffix, or bad content.
+        RoadError: unknown name, missing file, wrong suffix, or bad content
+            (of the track or of the obstacle file).
     """
+    road = _load_track(name_or_path)
+    if obstacles is None:
+        return road
+    with road_errors():
+        path = resolve_named_file(obstacles, OBSTACLES_DIR, "obstacle file")
+    return road.with_obstacles(road.obstacles + load_obstacles(path, road))
+
+
+def _load_track(name_or_path: str | Path) -> Road:
+    """:func:`load_road` without a sidecar obstacle file."""
     text = str(name_or_path)
     path = Path(text)
     suffix = path.suffix.lower()

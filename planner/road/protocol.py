@@ -24,12 +24,16 @@ class RoadLike(Protocol):
         closed: True for a loop (``s`` wraps modulo ``length_m``).
         length_m: one lap, or start to end line [m].
         finish_s_m: arc length of the end line [m].
+        obstacles: static obstacles on the road (:mod:`planner.road.obstacles`
+            shapes; ``()`` for none). The OCP reads it with ``()`` as the
+            default, so a road object without it has none.
     """
 
     name: str
     closed: bool
     length_m: float
     finish_s_m: float
+    obstacles: tuple
 
     def kappa(self, s: ArrayLike) -> np.ndarray:
         """Curvature [1/m] of the centreline at s [m], left turns positive."""

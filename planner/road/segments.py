@@ -3,8 +3,9 @@
 A segment YAML file (``tracks/*.yaml``) holds ``name``, ``closed``,
 ``width_m`` (or ``width_left_m`` and ``width_right_m``) [m], an optional
 ``description`` and ``segments``, a list of ``- straight: {length_m: 30}``
-and ``- arc: {radius_m: 15, angle_deg: 180, direction: left}``. The road
-starts at the origin heading +x. Every node interval carries the exact
+and ``- arc: {radius_m: 15, angle_deg: 180, direction: left}``, and an
+optional ``obstacles`` list (:mod:`planner.road.obstacles`, checked against
+the road once it is built). The road starts at the origin heading +x. Every node interval carries the exact
 curvature of its segment and every junction is a node, so no interval
 straddles a jump of curvature. A closed track must close to within
 :data:`CLOSURE_TOL_M` and :data:`CLOSURE_TOL_DEG`; the (tiny) remaining gap
@@ -24,6 +25,7 @@ from esm.common.errors import ConfigError
 from esm.common.strict_yaml import Field, check_mapping, check_value, read_yaml_mapping
 from planner.errors import RoadError
 from planner.road.frenet import NODE_SPACING_M, OPEN_EXTENSION_M, Road
+from planner.road.obstacles import list_item_lines, parse_obstacles
 
 CLOSURE_TOL_M = 0.01
 """A closed segment track must end within this distance of its start [m] ..."""
@@ -53,6 +55,7 @@ _TRACK_SCHEMA = {
     "width_left_m": Field(float, "m", positive=True, required=False),
     "width_right_m": Field(float, "m", positive=True, required=False),
     "segments": Field(list),
+    "obstacles": Field(list, required=False, default=[]),
 }
 _STRAIGHT_SCHEMA = {"length_m": Field(float, "m", positive=True)}
 _ARC_SCHEMA = {
@@ -252,7 +255,10 @@ def load_segment_yaml(path: str | Path) -> Road:
     else:
         raise RoadError(f"{where}: missing field 'width_m' [m] (or both 'width_left_m' and "
                         f"'width_right_m')")
-    return road_from_segments(v["name"], v["segments"], closed=v["closed"], width_left_m=wl,
+    road = road_from_segments(v["name"], v["segments"], closed=v["closed"], width_left_m=wl,
                               width_right_m=wr, where=where, lines=_segment_lines(path), source=where)
+    if not v["obstacles"]:
+        return road
+    return road.with_obstacles(parse_obstacles(where, v["obstacles"], road, list_item_lines(path, "obstacles")))
 
 

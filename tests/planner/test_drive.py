@@ -106,7 +106,7 @@ def test_default_config_loads():
     assert cfg.timing.steps_per_primitive == 40
     assert cfg.primitives.esm_speed_offsets_mps == (-0.75, 0.0, 0.75)       # lists load as tuples
     d = cfg.to_dict()
-    assert list(d) == ["timing", "grid", "primitives", "costs", "terminal", "road", "refine"]
+    assert list(d) == ["timing", "grid", "primitives", "costs", "terminal", "road", "closed_loop", "refine"]
     assert cfg.refine.enabled is False                                      # opt-in (README, Refinement)
     assert d["primitives"]["feasibility_check_fractions"] == [0.25, 0.75]
 
@@ -238,3 +238,46 @@ def test_replanning_at_a_boundary_starts_from_the_node_key(manifold):
     # between boundaries the drive plans from the sample itself
     mid = ref.start_at(M // 2)
     assert mid.v_mps == plan.states[M // 2, S.V]
+
+
+class _SpinningPlant:
+    """A closed-loop executor whose car follows the plan exactly until
+    ``t_spin`` [s], then slides sideways (|beta| above 90 deg)."""
+
+    def __init__(self, t_spin):
+        self.t_spin, self.commands, self.x = t_spin, np.zeros((0, 2)), None
+
+    def execute(self, t_s, states, inputs):
+        x = states.copy()
+        x[t_s >= self.t_spin, 4] = 1.7                       # StateIndex.BETA
+        self.commands, self.x = inputs.copy(), x[-1]
+        return x, inputs
+
+    def commit(self, t_s, states, inputs):
+        self.commands, self.x = inputs[:1].copy(), states[0]
+
+    def measured_state(self):
+        return self.x
+
+    def predict(self, inputs):
+        return self.x
+
+    def realise(self, t_s, states, inputs):
+        return states, inputs
+
+    def stats(self):
+        return {k: 0.0 for k in ("saturation_share", "control_step_ms_p50", "control_step_ms_p99",
+                                 "riccati_ms_median", "riccati_ms_max")}
+
+
+def test_a_car_that_spins_in_closed_loop_ends_the_drive_spin(planner):
+    """Closed loop: once the true car's |beta| exceeds 90 deg the drive
+    stops with status ``spin`` in the cycle where it happened, not later
+    as ``off_road``."""
+    from planner.drive import SPIN_BETA_RAD, is_closed_loop
+
+    ex = _SpinningPlant(2.0)
+    assert is_closed_loop(ex) and SPIN_BETA_RAD == pytest.approx(np.pi / 2)
+    res = drive(planner, start_state(planner.road, 12.0), executor=ex)
+    assert res.status == "spin" and not res.completed
+    assert 2.0 <= res.trajectory.t_s[-1] <= 2.0 + planner.config.timing.replan_period_s + 1e-9

@@ -8,13 +8,14 @@ import math
 import numpy as np
 from scipy.optimize import fsolve
 
-from esm.model import StateIndex as S, dynamics
+from esm.model import InputIndex, StateIndex as S, dynamics
 from esm.params import load_surface, load_vehicle
 from esm.simulate import simulate
 from planner.config import load_planner_config
-from planner.drive import start_state
+from planner.drive import plant_limited_config, start_state
 from planner.plant import NoiseSigma, load_plant
 from planner.road import load_road
+from planner.road.footprint import edge_distance, footprint_corners_frenet
 from planner.search import Planner
 from planner.state import State
 from planner.trajectory import COMMAND_COLUMNS, TRAJECTORY_COLUMNS, Trajectory
@@ -198,3 +199,56 @@ def test_lagged_plant_drive(tmp_path, monkeypatch):
     assert np.all(np.abs(tr.delta_cmd_rad) <= veh.delta_max_rad + 1e-9)
     assert np.all((tr.lam_cmd >= veh.lam_min - 1e-9) & (tr.lam_cmd <= veh.lam_max + 1e-9))
     assert (out / "tracking.png").is_file()
+
+
+def test_realised_reference_is_reproduced_by_the_model_and_keeps_a_consistent_one():
+    """:meth:`TrackingExecutor.realise`: a consistent reference (the steady
+    drift) comes back as itself; an inconsistent one (the same circle with
+    a yaw rate 10 % too low for its path) comes back as what the nominal
+    car does, which the lagged plant (no noise) then tracks to within a
+    millimetre, while it is centimetres off the inconsistent one."""
+    v, delta, lam = _drift_equilibrium()
+    n = 200
+    states = _circle(v, -0.4, 15.0, n)
+    inputs = np.tile([delta, lam], (n, 1))
+    plant = dataclasses.replace(load_plant("lagged"), noise_sigma=QUIET)
+    veh, sur = load_vehicle(), load_surface()
+    ex = TrackingExecutor(plant, veh, sur, DT, states[0], inputs[0])
+    xs, us = ex.realise(DT * np.arange(n), states, inputs)
+    assert np.max(np.abs(xs - states)) < 1e-6 and np.max(np.abs(us - inputs)) < 1e-9
+    bad = states.copy()
+    bad[:, S.R] *= 0.9                                       # r no longer matches the path's curvature
+    xs, us = ex.realise(DT * np.arange(n), bad, inputs)
+    assert np.array_equal(xs[0], bad[0])
+    _, err_real, _ = _track(plant, xs, us, xs[0], n - 1)
+    _, err_bad, _ = _track(plant, bad, inputs, bad[0], n - 1)
+    assert np.max(np.abs(err_real["lateral_m"])) < 1e-3
+    assert np.max(np.abs(err_bad["lateral_m"])) > 0.01
+
+
+def test_plans_for_a_plant_keep_its_rate_limit_share_and_the_extra_margin(manifold):
+    """``plant_limited_config``: the lagged plant's 3 rad/s at the default
+    share 0.8 gives the primitives 2.4 rad/s and the transients' beta bound
+    becomes the closed loop's; a plant without a rate limit keeps the
+    config's rate. A tracked planner keeps
+    ``closed_loop.extra_margin_m`` beyond the search margin below the root."""
+    cfg = load_planner_config()
+    lagged = plant_limited_config(cfg, load_plant("lagged"))
+    assert lagged.primitives.delta_rate_max_radps == 0.8 * 3.0
+    assert lagged.primitives.transient_beta_max_rad == cfg.closed_loop.transient_beta_max_rad == 1.0
+    free = plant_limited_config(cfg, load_plant("ideal"))             # no rate limit: only the beta bound
+    assert free.primitives.delta_rate_max_radps == cfg.primitives.delta_rate_max_radps
+    veh, sur = load_vehicle(), load_surface()
+    road = load_road("uturn")
+    tracked = Planner(manifold, road, veh, sur, lagged, tracked=True)
+    assert tracked.tracking_margin_m == cfg.closed_loop.extra_margin_m > 0
+    assert Planner(manifold, road, veh, sur, cfg).tracking_margin_m == 0.0
+    p = tracked.plan(start_state(road, 12.0))
+    assert p.feasible and p.depth >= 2
+    M = cfg.timing.steps_per_primitive
+    later = p.states[M:]                                     # after the first primitive
+    s, d = footprint_corners_frenet(road, later[:, S.X], later[:, S.Y], later[:, S.PSI], veh.length_m, veh.width_m)
+    clearance = float(np.min(edge_distance(road, s, d)))
+    assert clearance >= cfg.road.road_margin_m + cfg.closed_loop.extra_margin_m - 0.01
+    rate = np.abs(np.diff(p.inputs[:, InputIndex.DELTA])) / DT
+    assert np.max(rate) <= 2.4 + 1e-9
