@@ -568,8 +568,8 @@ def _check_start_clear(road: Road, vehicle: Vehicle, start: State) -> None:
 
 
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
-            n_rep_next: int, closed_loop: ClosedLoopExecutor | None = None, road: Road | None = None,
-            vehicle: Vehicle | None = None, beta_max_rad: float = math.inf) -> None:
+            n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
+            beta_max_rad: float) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed

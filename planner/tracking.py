@@ -335,7 +335,6 @@ class _ExecLog:
     step_ms: list[float] = dataclasses.field(default_factory=list)
     saturated: list[bool] = dataclasses.field(default_factory=list)
     riccati_ms: list[float] = dataclasses.field(default_factory=list)
-    realise_ms: list[float] = dataclasses.field(default_factory=list)
 
 
 class TrackingExecutor:
@@ -500,16 +499,30 @@ class TrackingExecutor:
             for u in np.asarray(inputs, dtype=float):
                 x = np.asarray(self._nominal_step(x, np.repeat(u[:, None], cols, axis=1))).ravel()
             return x
-        a, pending, acting = self.a_est.copy(), deque(self.pending), self.acting
-        n_ref = len(self.gains.t_s)
-        for j in range(len(inputs)):
+        xs, _ = self._rollout(self.gains, x, self.a_est.copy(), deque(self.pending), self.acting, self.k_now,
+                              len(inputs))
+        return xs[-1] if len(xs) else x
+
+    def _rollout(self, gains: TrackingGains, x: np.ndarray, a: np.ndarray, pending: deque, acting: np.ndarray,
+                 k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` steps of the nominal car under this controller along the
+        reference of ``gains``, from the state ``x`` (6,) at its sample ``k0``
+        with the applied inputs ``a`` (2,), the commands in the dead time
+        ``pending`` (consumed) and the command ``acting`` now: the states
+        (n, 6) and the applied inputs (n, 2) after each step. The actuators
+        are the plant's known ones (lags, rate limit, dead time); past the
+        reference's end the controller holds its last sample."""
+        n_ref = len(gains.t_s)
+        xs, us = np.empty((n, N_STATES)), np.empty((n, N_INPUTS))
+        for j in range(n):
             U = actuator_response(a, acting, self._model_t, self.sim.tau, self.sim.rate)
             x = np.asarray(self._nominal_step(x, U.T)).ravel()
             a = U[-1]
-            k = min(self.k_now + j + 1, n_ref - 1)
-            c, _ = self.controller.command(self.gains, k, np.concatenate([x, a, *pending]))
+            xs[j], us[j] = x, a
+            k = min(k0 + j + 1, n_ref - 1)
+            c, _ = self.controller.command(gains, k, np.concatenate([x, a, *pending]))
             acting = through_dead_time(pending, c)
-        return x
+        return xs, us
 
     def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
@@ -521,25 +534,13 @@ class TrackingExecutor:
         whose states the primitives' inputs only approximate (the ESM
         family's are 0.1-0.2 m off after a primitive). The rollout's cost is
         one LQR design and N nominal steps."""
-        t0 = time.perf_counter()
         gains = self.controller.design(t_s, states, inputs)
         _, w = self.controller.reference(inputs)
-        d = self.controller.delay
         n = len(t_s)
-        xs, us = np.empty((n, N_STATES)), np.empty((n, N_INPUTS))
         x, a = np.asarray(states[0], dtype=float).copy(), np.asarray(inputs[0], dtype=float).copy()
-        pending = deque(w[min(j, n - 1)].copy() for j in range(1, d + 1))
-        acting = w[0].copy()
-        xs[0], us[0] = x, a
-        for k in range(1, n):
-            U = actuator_response(a, acting, self._model_t, self.sim.tau, self.sim.rate)
-            x = np.asarray(self._nominal_step(x, U.T)).ravel()
-            a = U[-1]
-            xs[k], us[k] = x, a
-            c, _ = self.controller.command(gains, k, np.concatenate([x, a, *pending]))
-            acting = through_dead_time(pending, c)
-        self.log.realise_ms.append(1e3 * (time.perf_counter() - t0))
-        return xs, us
+        pending = deque(w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1))
+        xs, us = self._rollout(gains, x, a, pending, w[0].copy(), 0, n - 1)
+        return np.vstack([x[None, :], xs]), np.vstack([a[None, :], us])
 
     def stats(self) -> dict[str, float]:
         """Saturation share and timing of the control steps and of the Riccati designs."""
