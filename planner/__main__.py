@@ -4,7 +4,11 @@ Commands:
     track   load a track, print a one-line summary, write its picture.
     drive   drive a track with the receding-horizon planner; write a summary,
             the trajectory and pictures. Exit code 1 (with the status and
-            why on stderr) when the car did not finish on the road.
+            why on stderr) when the car did not finish on the road. On a
+            terminal a progress bar on stderr shows the metres driven of the
+            lap, the planning cycle, the elapsed time and an estimate of the
+            time left (:mod:`planner.progress`); ``-q``/``--quiet`` turns it
+            and the lap lines off.
 
 Adding a command: write ``_add_<name>(subparsers)`` that creates its parser
 and sets ``func`` (called with the parsed arguments, returns the exit code),
@@ -103,13 +107,17 @@ def _run_drive(args: argparse.Namespace) -> int:
     if not (math.isfinite(v0) and v0 > 0):
         raise PlannerError(f"--v0 must be a positive speed in m/s, got {v0}")
     out = Path(args.out) if args.out else Path("out") / "drive" / re.sub(r"[^A-Za-z0-9_.-]+", "_", road.name)
-    logging.getLogger("planner.drive").setLevel(logging.INFO)      # lap progress on stderr
+    # Lap progress on stderr; with --quiet only if -v asks for every INFO line.
+    logging.getLogger("planner.drive").setLevel(logging.NOTSET if args.quiet else logging.INFO)
     s_last = road.length_m if road.closed else road.finish_s_m
     if not (math.isfinite(args.s0) and 0.0 <= args.s0 < s_last):
         raise PlannerError(f"--s0 must be an arc length on the road, in [0, {s_last:.3f}) m, got {args.s0}")
-    result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True, s0_m=args.s0,
-                            tree_cycles=None, vehicle=args.vehicle, surface=args.surface, plant=plant,
-                            obstacles=args.obstacles)
+    from planner.progress import drive_progress
+
+    with drive_progress(quiet=args.quiet, desc=road.name) as progress:
+        result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True,
+                                s0_m=args.s0, tree_cycles=None, vehicle=args.vehicle, surface=args.surface,
+                                plant=plant, obstacles=args.obstacles, progress=progress)
     pt = result.plan_time_ms
     summary = {
         "track": road.name, "vehicle": vehicle.name, "surface": surface.name,
@@ -200,8 +208,10 @@ def _add_drive(subparsers) -> None:
     _add_obstacles(p)
     _add_car_and_surface(p)
     from planner.export import add_export_arguments
+    from planner.progress import add_quiet_argument
 
     add_export_arguments(p, "the driven trajectory")
+    add_quiet_argument(p)
     p.set_defaults(func=_run_drive)
 
 

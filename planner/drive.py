@@ -39,7 +39,7 @@ import dataclasses
 import logging
 import math
 from pathlib import Path
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -197,6 +197,33 @@ class DriveResult:
     obstacle_clearance_m: float = math.inf
 
 
+@dataclasses.dataclass(frozen=True)
+class DriveProgress:
+    """Where a running drive is: passed to :func:`drive`'s ``progress``
+    callback once per planning cycle, when the segment driven after it
+    ends; the last call, as the drive stops, carries the ``status``.
+
+    Attributes:
+        cycle: the last planning cycle run [-] (0 = the first plan, before the start).
+        s_driven_m: distance driven along the road since the start [m]
+            (progress of the last driven sample, not the path length).
+        s_total_m: distance the drive is to cover [m]: ``laps`` x the lap
+            length on a closed road, the start to the end line on an open one.
+        t_drive_s: driving time of the last driven sample [s] (simulated
+            time, not wall time).
+        status: None while the drive goes on; at the last call the status
+            it stopped with (:data:`STATUSES`; the :class:`DriveResult`'s
+            exact checks may still turn a finish into ``off_road`` or
+            ``collision``).
+    """
+
+    cycle: int
+    s_driven_m: float
+    s_total_m: float
+    t_drive_s: float
+    status: str | None = None
+
+
 @dataclasses.dataclass
 class DrivenSamples:
     """What the car has driven so far, in chunks (joined by :meth:`arrays`).
@@ -340,7 +367,8 @@ def start_state(road: Road, v0_mps: float, s_m: float = 0.0, d_m: float = 0.0) -
 
 def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: float | None = None,
           keep_plans: bool = False, executor: Executor | None = None,
-          tree_cycles: tuple[int, ...] | None = ()) -> DriveResult:
+          tree_cycles: tuple[int, ...] | None = (),
+          progress: Callable[[DriveProgress], None] | None = None) -> DriveResult:
     """Drive from ``start`` until the end line (open road) or ``laps`` laps
     (closed road), replanning every ``timing.replan_period_s``.
 
@@ -361,6 +389,11 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             the driven samples' footprint is then that of its ``plant.vehicle``
             (the true car) when it has one.
         tree_cycles: cycles whose explored tree is kept (with ``keep_plans``; None = all).
+        progress: called with a :class:`DriveProgress` once per planning
+            cycle, after the segment driven on its plan; the last call, as
+            the drive stops, carries the ``status`` (the command lines draw a
+            progress bar with it, :mod:`planner.progress`; the drive itself
+            prints nothing).
 
     Raises:
         PlannerError: laps < 1 or a start off the road.
@@ -395,6 +428,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
 
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
+        _report(progress, 0, driven, s_start, goal_s, "no_plan")
         return _result(status="no_plan", finish_t=None, driven=driven, counters=counters, road=road,
                        vehicle=true_car, executor=executor if closed else None,
                        reason=f"no feasible plan from the start (s = {float(road.wrap_s(s_start)):.1f} m)")
@@ -418,12 +452,24 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         if t_now >= max_time_s:
             status = "time_limit"
             break
+        _report(progress, cycle, driven, s_start, goal_s, None)
         cycle += 1
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
                 road=road, vehicle=vehicle, beta_max_rad=planner.config.closed_loop.beta_max_rad)
+    _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
                    executor=executor if closed else None, reason=reason)
+
+
+def _report(progress: Callable[[DriveProgress], None] | None, cycle: int, driven: DrivenSamples, s_start: float,
+            goal_s: float, status: str | None) -> None:
+    """Call ``progress`` (if given) with the drive's :class:`DriveProgress`:
+    ``cycle`` the last planning cycle, the last driven sample of ``driven``,
+    ``s_start`` and ``goal_s`` the progress [m] of the start and of the goal."""
+    if progress is not None:
+        progress(DriveProgress(cycle=cycle, s_driven_m=float(driven.s_m[-1][-1]) - s_start,
+                               s_total_m=goal_s - s_start, t_drive_s=float(driven.t_s[-1][-1]), status=status))
 
 
 def _start_progress(road: Road, start: State) -> float:
@@ -742,7 +788,8 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
                    *, keep_plans: bool = False, tree_cycles: tuple[int, ...] | None = (),
                    cache_dir: str | Path | None = None, s0_m: float = 0.0,
                    vehicle: str | Path = "reference_car", surface: str | Path = "gravel",
-                   plant: str | Path | Plant = "ideal", obstacles: str | Path | None = None) -> DriveResult:
+                   plant: str | Path | Plant = "ideal", obstacles: str | Path | None = None,
+                   progress: Callable[[DriveProgress], None] | None = None) -> DriveResult:
     """Drive a reference scenario: the reference car on gravel, the ESM, the
     road ``track`` (shipped name or file), the planner config (default: the
     shipped one); start at s = ``s0_m`` (default 0), d = 0, heading along the
@@ -755,7 +802,8 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
     is driven with :class:`PerfectActuation`, as without it; any other is
     tracked in closed loop by a :class:`planner.tracking.TrackingExecutor`.
     ``obstacles``: an obstacle sidecar file (or shipped name) added to the
-    track's own obstacles (:func:`planner.road.load_road`).
+    track's own obstacles (:func:`planner.road.load_road`). ``progress``:
+    the drive's progress callback (:func:`drive`).
 
     Raises:
         esm.common.errors.EsmError: unknown track, bad config, bad arguments,
@@ -784,4 +832,5 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
     manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
     start = start_state(road, v0_mps, s_m=float(s0_m))
     planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start)
-    return drive(planner, start, laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles, executor=executor)
+    return drive(planner, start, laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles, executor=executor,
+                 progress=progress)

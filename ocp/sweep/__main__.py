@@ -4,7 +4,7 @@
                         [--obstacles F1,F2|none]
                         [--starts N] [--straight-starts] [--v0 MPS] [--ocp] [--N INT] [--ocp-config YAML]
                         [--scheduler ADDRESS | --workers N] [--esm-cache DIR] [--retry-errors] [--dry-run]
-                        --out DIR
+                        [-q|--quiet] --out DIR
 
 One task per track x surface x vehicle x config x plant x obstacle file x
 start point; each drives the planner once (and with ``--ocp`` the OCP from
@@ -12,7 +12,10 @@ the same start is solved, once per start and obstacle file whatever the
 configs and plants).
 Writes ``DIR/results.csv`` row by row (a rerun with the same ``--out`` skips
 the rows already there), then ``DIR/summary.md`` and the pictures. Progress
-goes to stderr. Exit codes: 0 done, 1 done but some task raised (its row has
+goes to stderr: a line per finished task and, on a terminal, a bar of the
+tasks done out of those to run with the elapsed time and an estimate of the
+time left (:mod:`planner.progress`); ``-q``/``--quiet`` turns both (and the
+INFO log lines) off. Exit codes: 0 done, 1 done but some task raised (its row has
 status ``error``), 2 bad input (nothing run, nothing written) or a results
 folder that cannot be written, 130 interrupted (Ctrl-C: ``results.csv``
 holds the rows done so far; the same command again resumes).
@@ -27,6 +30,7 @@ from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
 from ocp.sweep.errors import SweepError
+from planner.progress import TaskProgress, add_quiet_argument
 
 PROG = "ocp.sweep"
 EXIT_INTERRUPTED = 130
@@ -77,6 +81,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--retry-errors", action="store_true", help="run again the tasks whose stored row is an error")
     ap.add_argument("--dry-run", action="store_true", help="print the task list and stop (nothing is run or written)")
     ap.add_argument("--out", type=Path, required=True, metavar="DIR", help="results folder")
+    add_quiet_argument(ap)
     return ap
 
 
@@ -121,6 +126,8 @@ def _body(argv: Sequence[str] | None) -> int:
     from ocp.sweep.tasks import build_tasks
 
     args = parser().parse_args(argv)
+    if args.quiet:
+        logging.getLogger().setLevel(logging.WARNING)   # the INFO lines are progress (run_cli restores the level)
     if args.scheduler is not None and args.workers is not None:
         raise SweepError("--workers sets the size of the local cluster; with --scheduler the workers are "
                          "those started for that scheduler")
@@ -143,10 +150,20 @@ def _body(argv: Sequence[str] | None) -> int:
 
         return save_figures(rows, out)
 
+    bar = TaskProgress(quiet=args.quiet, desc=PROG)
+    errors = 0
+
+    def on_progress(p) -> None:
+        """A task's row is written: its line, and the bar one task on."""
+        nonlocal errors
+        errors += p.row["status"] == "error"
+        bar.done(_progress_line(p), errors=errors)
+
     try:
-        outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
-                            retry_errors=args.retry_errors, figures=figures,
-                            on_progress=lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
+        with bar:
+            outcome = run_sweep(tasks, args.out, scheduler=args.scheduler, n_workers=args.workers,
+                                retry_errors=args.retry_errors, figures=figures,
+                                on_start=lambda n_run, n_skipped: bar.start(n_run), on_progress=on_progress)
     except KeyboardInterrupt:
         from ocp.sweep.results import RESULTS_NAME, read_results
 

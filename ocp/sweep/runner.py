@@ -95,6 +95,7 @@ OCP_PRIORITY = 10 ** 9
 def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = None, scheduler: str | None = None,
               n_workers: int | None = None, retry_errors: bool = False,
               on_progress: Callable[[SweepProgress], None] | None = None,
+              on_start: Callable[[int, int], None] | None = None,
               figures: FigureHook | None = None,
               task_fn: Callable[[SweepTask], Mapping[str, Any]] = run_task,
               ocp_fn: Callable[[SweepTask], Mapping[str, Any]] = ocp_columns) -> SweepOutcome:
@@ -108,6 +109,9 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
         n_workers: worker processes of the local cluster (default: one per core).
         retry_errors: run again the tasks whose stored row is an error.
         on_progress: called after each row is written.
+        on_start: called once before the cluster starts, when there are
+            tasks to run, with the number of tasks to run and of those
+            skipped (already in ``results.csv``) [-] (a progress bar's total).
         figures: called with all rows and ``out_dir`` after the last row;
             writes pictures there and returns their (title, file name) for the summary.
         task_fn: the task (default :func:`ocp.sweep.tasks.run_task`); it must be
@@ -148,6 +152,8 @@ def run_sweep(tasks: Sequence[SweepTask], out_dir: str | Path, *, client: Any = 
         _check_writable(out)
         t0 = time.perf_counter()
         done = 0
+        if on_start is not None:
+            on_start(len(todo), skipped)
         with _cluster(client, scheduler, n_workers) as cl:
             workers = len(cl.nthreads())
             if not workers:
