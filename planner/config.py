@@ -136,6 +136,11 @@ class PrimitivesConfig:
     straight_speed_fractions: tuple[float, ...] = field(
         list, "", low=-1.0, high=1.0,
         doc="straight family (beta = r = 0): speed changes as fractions of the braking / traction limit")
+    straight_slip_ramp: bool = field(
+        bool, doc="the straight family's speed follows its rear slip as that ramps from the start's at "
+                  "lam_rate_max_ps (the acceleration of the straight-line model along the ramp), instead of "
+                  "changing at a constant rate from the primitive's start; a full reference for an actuator "
+                  "that cannot jump (targets out of the ramp's reach are replaced by the reachable extreme)")
     bicycle_enabled: bool = field(bool, doc="also expand linear bicycle-model primitives near straight driving")
     bicycle_beta_lin_rad: float = field(float, "rad", positive=True, doc="beta_lin: |beta| bound of the linear region")
     bicycle_r_lin_radps: float = field(float, "rad/s", positive=True, doc="r_lin: |r| bound of the linear region")
@@ -279,6 +284,17 @@ class ClosedLoopConfig:
     beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                 doc="a plan whose realisation (the nominal car driven along it by the controller) "
                                     "reaches a larger |side-slip| anywhere is not committed")
+    straight_slip_ramp: bool = field(bool, doc="tracked plans use primitives.straight_slip_ramp = true (the "
+                                               "straight family's speed follows its rear-slip ramp)")
+    stress_friction_share: float = field(
+        float, "", low=0.0, high=0.5,
+        doc="a plan is committed only if, driven by the controller on the nominal car with the tyres' peak "
+            "friction D this share lower and higher, it also keeps |side-slip| <= beta_max_rad (0 = off): "
+            "a plan only the exact model can follow spins the real car")
+    esm_moves: bool = field(bool, doc="false = tracked plans keep only the ESM family's child that holds the "
+                                      "start's equilibrium (its offsets set to 0): a move between equilibria ramps "
+                                      "the states linearly while the inputs ramp, which the model does not "
+                                      "reproduce, so the controller must make up the difference")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -98,10 +98,12 @@ class ClosedLoopExecutor(Executor, Protocol):
         """The committed reference from the current sample on (called at the
         start and whenever the drive commits a new plan)."""
 
-    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray):
         """A plan (times (n,), states (n, 6), inputs (n, 2)) as the controller
-        would drive it on the nominal car: its states (n, 6) and applied
-        inputs (n, 2), a reference the model reproduces."""
+        would drive it on the nominal car: an object with its ``states`` (n,
+        6) and applied ``inputs`` (n, 2), a reference the model reproduces,
+        and ``stressed``, the states (n, 6) of the same drive on each of the
+        stressed cars it also tries (:class:`planner.tracking.Realisation`)."""
 
     def measured_state(self) -> np.ndarray:
         """(6,) the state measured at the last sample driven."""
@@ -162,7 +164,9 @@ class DriveResult:
             (:class:`planner.tracking.TrackingReport`); None with perfect actuation.
         unrealised_plans: closed loop: cycles whose plan, as the controller
             would drive it on the nominal car (:meth:`ClosedLoopExecutor.realise`),
-            left the road, so the committed one was kept (0 with perfect actuation).
+            left the road or went beyond the side-slip bound, so the
+            committed one was kept (0 with perfect actuation).
+
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
             last committed state); None for the other statuses.
@@ -279,7 +283,8 @@ class DriveCounters:
         lap_end_times_s: time of each crossing of the start line [s].
         refined: cycles whose plan was refined.
         refine_fallbacks: refinements not committed, by reason.
-        unrealised: closed loop: plans whose realisation left the road (not committed).
+        unrealised: closed loop: plans whose realisation left the road or
+            went beyond the side-slip bound (not committed).
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -631,7 +636,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     is committed, so that the controller tracks a reference the model
     reproduces; a realisation that leaves the road (exact rule, the
     ``vehicle``'s footprint on ``road``) or whose |beta| exceeds
-    ``beta_max_rad`` [rad] is not committed (counted in
+    ``beta_max_rad`` [rad], on the nominal car or on any stressed one
+    (``closed_loop.stress_friction_share``), is not committed (counted in
     ``counters.unrealised``). If no plan is found, or it is not committed,
     the committed reference goes on, as with perfect actuation."""
     i_pred = ref.i_now + n_plan
@@ -659,21 +665,40 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                  cycle, p.t_s[0])
     elif p.feasible:
         if closed_loop is not None:
-            xs, us = closed_loop.realise(p.t_s, p.states, p.inputs)
-            why = None
-            if np.max(np.abs(xs[:, StateIndex.BETA])) > beta_max_rad:
-                why = f"reaches |beta| {np.max(np.abs(xs[:, StateIndex.BETA])):.2f} rad"
-            elif not np.all(_footprint_on_road(road, vehicle, xs, p.s_m)):
-                why = "leaves the road"
+            real = closed_loop.realise(p.t_s, p.states, p.inputs)
+            p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
+            bad, why = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
             if why is not None:
                 counters.unrealised += 1
-                log.info("cycle %d (t = %.2f s): the plan, as the controller would drive it, %s; "
-                         "kept the committed one", cycle, p.t_s[0], why)
+                log.info("cycle %d (t = %.2f s): the plan, as the controller would drive it, %s at %.2f s; "
+                         "kept the committed one", cycle, p.t_s[0], why, p.t_s[int(np.argmax(bad))])
                 return
-            p = dataclasses.replace(p, states=xs, inputs=us)
         ref.commit(p, i_pred)
         if closed_loop is not None:
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
+
+
+def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
+                        beta_max_rad: float) -> tuple[np.ndarray, str | None]:
+    """(N,) True at the samples of a realisation (``real``, as returned by
+    :meth:`ClosedLoopExecutor.realise`) that are faults: |beta| above
+    ``beta_max_rad`` on the nominal car or on any stressed car, or the
+    nominal car's footprint off the road; and why, for the log (None when
+    there is no fault)."""
+    beta = np.abs(real.states[:, StateIndex.BETA])
+    stressed = np.zeros(len(beta), dtype=bool)
+    for x in real.stressed:
+        stressed |= np.abs(x[:, StateIndex.BETA]) > beta_max_rad
+    off = ~np.asarray(_footprint_on_road(road, vehicle, real.states, s_m), dtype=bool)
+    bad = (beta > beta_max_rad) | stressed | off
+    why = None
+    if np.any(beta > beta_max_rad):
+        why = f"reaches |beta| {np.max(beta):.2f} rad"
+    elif np.any(stressed):
+        why = f"reaches |beta| > {beta_max_rad:.2f} rad on a car with a little more or less grip"
+    elif np.any(off):
+        why = "leaves the road"
+    return bad, why
 
 
 def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
@@ -747,7 +772,17 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
     transient children's |beta| bound lowered to
     ``closed_loop.transient_beta_max_rad`` where that is lower (measured:
     on Norisring and BrandsHatch the controller, even on the nominal car,
-    lost plans drifting at up to 1.3 rad at 20 m/s and more)."""
+    lost plans drifting at up to 1.3 rad at 20 m/s and more); and, with
+    ``closed_loop.straight_slip_ramp``, the straight family's speed made to
+    follow its rear-slip ramp (measured on mixed_circuit: a straight child
+    braking from full throttle planned the full deceleration from its first
+    sample while the slip took 0.4 s to get there; realised, the car was
+    0.9 m/s too fast into the next corner and spun); and, without
+    ``closed_loop.esm_moves``, the ESM family reduced to the child that
+    holds its start's equilibrium (measured on mixed_circuit: in the
+    realisations, the position error grew by a median 0.28 m over an ESM
+    move and 0.03 m over a transient; with the moves, 5 plans in a row
+    left the road as realised and the drive ended ``no_plan``)."""
     prim, cl = config.primitives, config.closed_loop
     limit = cl.steer_rate_share * plant.steer_rate_limit_radps
     changes = {}
@@ -755,9 +790,16 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
         changes["delta_rate_max_radps"] = float(limit)
     if cl.transient_beta_max_rad < prim.transient_beta_max_rad:
         changes["transient_beta_max_rad"] = cl.transient_beta_max_rad
+    if cl.straight_slip_ramp and not prim.straight_slip_ramp:
+        changes["straight_slip_ramp"] = True
+    if not cl.esm_moves:
+        for key in ("esm_r_offsets_radps", "esm_beta_offsets_rad", "esm_speed_offsets_mps"):
+            if getattr(prim, key) != (0.0,):
+                changes[key] = (0.0,)
     if not changes:
         return config
-    log.info("plans for the plant %s: %s", plant.name, ", ".join(f"primitives.{k} = {v:.3g}" for k, v in changes.items()))
+    log.info("plans for the plant %s: %s", plant.name, ", ".join(f"primitives.{k} = {v if isinstance(v, (bool, tuple)) else format(v, '.3g')}"
+                                                           for k, v in changes.items()))
     return dataclasses.replace(config, primitives=dataclasses.replace(prim, **changes))
 
 
@@ -780,7 +822,8 @@ def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: P
     executor = None
     if tracked:
         executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
-                                    start.inputs_array())
+                                    start.inputs_array(),
+                                    stress_friction_share=config.closed_loop.stress_friction_share)
     return planner, executor
 
 

@@ -223,6 +223,15 @@ class PrimitiveLibrary:
         acc = dynamics(vehicle, surface, np.full_like(lam, 10.0), z, z, z, lam).v_dot
         acc = np.maximum.accumulate(acc)          # monotone for the inversion
         self._acc_table, self._lam_table = acc, lam
+        #: The straight-line acceleration [m/s^2] over the whole rear-slip box
+        #: (not made monotone: beyond the peak slip it falls), for the speed
+        #: along a slip ramp (``primitives.straight_slip_ramp``).
+        self._box_lam = np.linspace(vehicle.lam_min, vehicle.lam_max, 801)
+        zb = np.zeros_like(self._box_lam)
+        self._box_acc = dynamics(vehicle, surface, np.full_like(zb, 10.0), zb, zb, zb, self._box_lam).v_dot
+        #: Candidate end slips of the straight family's slip ramps (where the
+        #: acceleration rises with the slip, so the end speed does too).
+        self._ramp_lam = np.linspace(self.limits.lam_brake, self.limits.lam_accel, 161)
         # Transient family: targets on an even grid over the whole input box.
         p = cfg.primitives
         self.transient: TransientModel | None = None
@@ -293,7 +302,10 @@ class PrimitiveLibrary:
             idx = np.where(frac > 0, np.floor(raw / q + 1e-9), np.where(frac < 0, np.ceil(raw / q - 1e-9), np.rint(raw / q)))
             v1 = np.unique(np.clip(idx * q, self.vehicle.v_min_mps, self.vehicle.v_max_mps))
             v1 = v1[(v1 - v0 <= self.dv_up_max + 1e-9) & (v0 - v1 <= self.dv_down_max + 1e-9)]
-            lam_a = self.lam_for_acceleration((v1 - v0) / self.Ts)
+            if cfg.primitives.straight_slip_ramp:
+                v1, lam_a = self._slip_ramp_targets(k, v1)
+            else:
+                lam_a = self.lam_for_acceleration((v1 - v0) / self.Ts)
             reach = self._inputs_reachable(k, np.zeros_like(v1), lam_a)
             v1, lam_a = v1[reach], lam_a[reach]
             n = len(v1)
@@ -304,6 +316,47 @@ class PrimitiveLibrary:
             e = np.zeros(0)
             return np.zeros(0, dtype=np.int8), e, e, e, e, e, e
         return tuple(np.concatenate(a) for a in (fam, V, B, R, D1, LS, L1))
+
+    def slip_ramp(self, k: StartKey, lam_end: np.ndarray) -> np.ndarray:
+        """(C, M+1) rear slip [-] ramping from the start's ``k.lam`` to each
+        ``lam_end`` at ``primitives.lam_rate_max_ps``, then held."""
+        t = np.arange(self.M + 1) * self.dt
+        c = self.config.primitives.lam_rate_max_ps * t
+        return k.lam + np.clip(np.asarray(lam_end, dtype=float)[:, None] - k.lam, -c, c)
+
+    def _slip_ramp_speeds(self, k: StartKey, lam_end: np.ndarray) -> np.ndarray:
+        """(C, M+1) speed [m/s] from ``k.v_mps`` under :meth:`slip_ramp`: the
+        straight-line acceleration of each slip, by the trapezoid rule."""
+        a = np.interp(self.slip_ramp(k, lam_end), self._box_lam, self._box_acc)
+        V = np.empty_like(a)
+        V[:, 0] = k.v_mps
+        V[:, 1:] = k.v_mps + np.cumsum(0.5 * (a[:, 1:] + a[:, :-1]) * self.dt, axis=1)
+        return V
+
+    def _slip_ramp_targets(self, k: StartKey, v1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The straight family's targets under ``primitives.straight_slip_ramp``:
+        end speeds [m/s] (on the speed lattice) and the end slips whose ramps
+        reach them. A target beyond what any ramp from ``k.lam`` reaches
+        in one primitive is replaced by the reachable extreme, on the lattice
+        inside it (from full throttle, full braking arrives only after the
+        slip has come down)."""
+        q = self.config.primitives.lattice_v_mps
+        v_end = np.maximum.accumulate(self._slip_ramp_speeds(k, self._ramp_lam)[:, -1])
+        lo, hi = np.ceil(v_end[0] / q - 1e-9) * q, np.floor(v_end[-1] / q + 1e-9) * q
+        if lo > hi:
+            e = np.zeros(0)
+            return e, e
+        v1 = np.unique(np.clip(v1, lo, hi))
+        # v_end rises with the end slip; where it is flat, interp takes the first.
+        return v1, np.interp(v1, v_end, self._ramp_lam)
+
+    def _slip_ramp_profile(self, k: StartKey, v1: np.ndarray, lam_end: np.ndarray) -> np.ndarray:
+        """(C, M+1) speed of straight children under the slip ramp, ending
+        exactly on their lattice speeds ``v1`` (the interpolation's gap,
+        well under a mm/s, spread linearly over the primitive)."""
+        V = self._slip_ramp_speeds(k, lam_end)
+        tau = np.arange(self.M + 1) / self.M
+        return V + (np.asarray(v1, dtype=float) - V[:, -1])[:, None] * tau
 
     def _inputs_reachable(self, k: StartKey, delta_rad: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """(C,) True where the inputs ``(delta, lam)`` are within the rate
@@ -397,17 +450,25 @@ class PrimitiveLibrary:
         dyn = dynamics(self.vehicle, self.surface, v, b, r, delta, lam)
         return np.stack([dyn.v_dot - dv, v * (dyn.beta_dot - db), (dyn.r_dot - dr) * self._yaw_lever_m], axis=-1)
 
-    def ramp_inputs(self, V: np.ndarray, B: np.ndarray, R: np.ndarray, iterations: int = 8):
+    def ramp_inputs(self, V: np.ndarray, B: np.ndarray, R: np.ndarray, iterations: int = 8,
+                    dv: np.ndarray | None = None):
         """Inputs ``(delta, lam)`` (M+1,) that drive a linear ramp of ``(v,
         beta, r)`` (M+1,) on the full model: at each sample, the admissible
         input whose derivatives come nearest the ramp's (least squares of
         :meth:`_ramp_residual`), from the best point of the drivability
-        check's input grid, refined by projected Gauss-Newton steps."""
+        check's input grid, refined by projected Gauss-Newton steps. ``dv``:
+        the speed's rate [m/s^2] per sample where the speed is not a linear
+        ramp (default: the ramp's constant rate)."""
         veh = self.vehicle
-        dv, db, dr = ((A[-1] - A[0]) / self.Ts for A in (V, B, R))
-        du, dl = self._input_grid
+        db, dr = ((A[-1] - A[0]) / self.Ts for A in (B, R))
         s3 = (slice(None), None, None)
-        g = self._ramp_residual(V[s3], B[s3], R[s3], dv, db, dr, du[:, None], dl[None, :])
+        if dv is None:
+            dv = dv3 = (V[-1] - V[0]) / self.Ts
+        else:
+            dv = np.asarray(dv, dtype=float)
+            dv3 = dv[s3]
+        du, dl = self._input_grid
+        g = self._ramp_residual(V[s3], B[s3], R[s3], dv3, db, dr, du[:, None], dl[None, :])
         best = np.argmin(np.sum(g * g, axis=-1).reshape(len(V), -1), axis=1)
         lo, hi = np.array([-veh.delta_max_rad, veh.lam_min]), np.array([veh.delta_max_rad, veh.lam_max])
         u = np.column_stack([du[best // len(dl)], dl[best % len(dl)]]).astype(float)
@@ -517,7 +578,7 @@ class PrimitiveLibrary:
         """The ramp families' children of ``k`` (ESM, straight, bicycle) that
         pass the drivability check: the :class:`PrimitiveBatch` fields."""
         fam, v1, b1, r1, d1, ls, l1 = self._ramp_targets(k)
-        V, B, R, Dl, Lm = self._ramps(k, v1, b1, r1, d1, ls, l1)
+        V, B, R, Dl, Lm = self._ramps(k, v1, b1, r1, d1, ls, l1, straight=fam == Family.STRAIGHT)
         bike = self._bicycle(k)
         if bike is not None:
             bd, bl, bV, bB, bR = bike
@@ -553,11 +614,16 @@ class PrimitiveLibrary:
                      corner_x_m=cx, corner_y_m=cy)
         return parts
 
-    def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1):
+    def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1, straight: np.ndarray | None = None):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the
-        targets, and of the inputs from ``(k.delta, ls)`` to ``(d1, l1)``."""
+        targets, and of the inputs from ``(k.delta, ls)`` to ``(d1, l1)``.
+        With ``primitives.straight_slip_ramp``, the rows of ``straight``
+        (a (C,) mask of straight children) take the speed of their slip
+        ramp (:meth:`slip_ramp`) instead of a linear one."""
         tau = np.arange(self.M + 1) / self.M                               # (M+1,)
         V = k.v_mps + (v1 - k.v_mps)[:, None] * tau
+        if straight is not None and self.config.primitives.straight_slip_ramp and np.any(straight):
+            V[straight] = self._slip_ramp_profile(k, v1[straight], l1[straight])
         B = k.beta_rad + (b1 - k.beta_rad)[:, None] * tau
         R = k.r_radps + (r1 - k.r_radps)[:, None] * tau
         Dl = k.delta_rad + (d1 - k.delta_rad)[:, None] * tau
@@ -678,7 +744,8 @@ class PrimitiveLibrary:
         else:
             ls = np.array([k.lam]) if fam == Family.ESM else one(b.lam)
             V, B, R, Dl, Lm = self._ramps(k, one(b.v_mps), one(b.beta_rad), one(b.r_radps),
-                                          one(b.delta_rad), ls, one(b.lam))
+                                          one(b.delta_rad), ls, one(b.lam),
+                                          straight=np.array([fam == Family.STRAIGHT]))
             if fam in (Family.ESM, Family.STRAIGHT):
                 # The inputs that make the model follow the ramp as nearly as
                 # it can, sample by sample (the drivability check's answer,
@@ -690,9 +757,13 @@ class PrimitiveLibrary:
                 # (:meth:`allowed_inputs`). Fed open loop, they end about
                 # 0.1 m from the ramp's end (bench/bench_reference.py): the
                 # ramp itself is only drivable to the drivability tolerance.
-                d, lm = self.ramp_inputs(V[0], B[0], R[0])
+                slip_ramp = fam == Family.STRAIGHT and self.config.primitives.straight_slip_ramp
+                d, lm = self.ramp_inputs(V[0], B[0], R[0], dv=np.gradient(V[0], self.dt) if slip_ramp else None)
                 d[0], lm[0] = k.delta_rad, k.lam
                 d[-1], lm[-1] = b.delta_rad[index], b.lam[index]
+                if slip_ramp:
+                    # The slip is the ramp whose straight-line acceleration the speed follows.
+                    lm = self.slip_ramp(k, one(b.lam))[0]
                 d, lm = self.allowed_inputs(d, lm)
                 Dl, Lm = d[None, :], lm[None, :]
         X, Y, psi = self._poses(V, B, R)

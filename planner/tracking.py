@@ -92,6 +92,12 @@ PREDICTIONS = ("closed_loop", "open_loop")
 class TrackingWeights:
     """Bryson scales of the LQR cost: an error of this size costs 1 (the
     weight is ``1 / scale^2``). Errors are in the reference's path frame.
+    The state scales are twice their first values: on references that the
+    model reproduces (realised plans of full-reference primitives), the
+    softer gains lost no plan to a realisation that spun, where the first
+    ones amplified small errors in 24 m/s drift flips (measured under
+    ``lagged``: mixed_circuit, Norisring and sbmp_circuit with 0 failed
+    cycles, against 1, 1 and 0 with a no_plan on Norisring).
 
     Attributes:
         along_m: position error along the path [m] (weak: a lag in time is fine).
@@ -108,11 +114,11 @@ class TrackingWeights:
     """
 
     along_m: float = 4.0
-    lateral_m: float = 0.05
-    heading_rad: float = 0.02
-    speed_mps: float = 0.3
-    beta_rad: float = 0.02
-    yaw_rate_radps: float = 0.05
+    lateral_m: float = 0.1
+    heading_rad: float = 0.04
+    speed_mps: float = 0.6
+    beta_rad: float = 0.04
+    yaw_rate_radps: float = 0.1
     applied_delta_rad: float = 0.5
     applied_lam: float = 1.0
     command_delta_rad: float = 0.05
@@ -371,9 +377,17 @@ class TrackingExecutor:
     def __init__(self, plant: Plant, vehicle: Vehicle, surface: Surface, step_s: float,
                  start_states: np.ndarray, start_inputs: np.ndarray,
                  weights: TrackingWeights = TrackingWeights(), prediction: str = "closed_loop",
-                 estimator: EstimatorNoise | None = EstimatorNoise()):
+                 estimator: EstimatorNoise | None = EstimatorNoise(), stress_friction_share: float = 0.0):
         if prediction not in PREDICTIONS:
             raise PlannerError(f"tracking: prediction is {prediction!r}; allowed: {', '.join(PREDICTIONS)}")
+        if not 0.0 <= stress_friction_share < 1.0:
+            raise PlannerError(f"tracking: stress_friction_share is {stress_friction_share}; allowed: [0, 1)")
+        #: Relative changes of the peak friction D of the cars a plan is also
+        #: realised on (:meth:`realise`): ``(-share, +share)``, or none.
+        self.stress_friction = ((-stress_friction_share, stress_friction_share) if stress_friction_share > 0 else ())
+        self._stress_steps = tuple(
+            plant_step_function(vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), float(step_s),
+                                MODEL_SUBSTEPS) for f in self.stress_friction)
         self.prediction = prediction
         self.plant = plant
         self.step_s = float(step_s)
@@ -504,19 +518,21 @@ class TrackingExecutor:
         return xs[-1] if len(xs) else x
 
     def _rollout(self, gains: TrackingGains, x: np.ndarray, a: np.ndarray, pending: deque, acting: np.ndarray,
-                 k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+                 k0: int, n: int, step=None) -> tuple[np.ndarray, np.ndarray]:
         """``n`` steps of the nominal car under this controller along the
         reference of ``gains``, from the state ``x`` (6,) at its sample ``k0``
         with the applied inputs ``a`` (2,), the commands in the dead time
         ``pending`` (consumed) and the command ``acting`` now: the states
         (n, 6) and the applied inputs (n, 2) after each step. The actuators
         are the plant's known ones (lags, rate limit, dead time); past the
-        reference's end the controller holds its last sample."""
+        reference's end the controller holds its last sample. ``step``: the
+        car's one-step function (default the nominal car's)."""
+        step = self._nominal_step if step is None else step
         n_ref = len(gains.t_s)
         xs, us = np.empty((n, N_STATES)), np.empty((n, N_INPUTS))
         for j in range(n):
             U = actuator_response(a, acting, self._model_t, self.sim.tau, self.sim.rate)
-            x = np.asarray(self._nominal_step(x, U.T)).ravel()
+            x = np.asarray(step(x, U.T)).ravel()
             a = U[-1]
             xs[j], us[j] = x, a
             k = min(k0 + j + 1, n_ref - 1)
@@ -524,23 +540,32 @@ class TrackingExecutor:
             acting = through_dead_time(pending, c)
         return xs, us
 
-    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> Realisation:
         """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
         car would drive it under this controller: from the plan's first
         state, the nominal model with the plant's known actuators (lags, rate
-        limit, dead time) and the LQR of the plan in the loop. Returns the
-        states (N, 6) and the applied inputs (N, 2) at the samples: a
-        reference that the model reproduces (a full reference), unlike a plan
-        whose states the primitives' inputs only approximate (the ESM
-        family's are 0.1-0.2 m off after a primitive). The rollout's cost is
-        one LQR design and N nominal steps."""
+        limit, dead time) and the LQR of the plan in the loop. Its states
+        (N, 6) and applied inputs (N, 2) at the samples are a reference that
+        the model reproduces (a full reference), unlike a plan whose states
+        the primitives' inputs only approximate (the ESM family's are
+        0.1-0.2 m off after a primitive). With a ``stress_friction_share``,
+        the same controller also drives the plan on the cars whose tyres'
+        peak friction is that share lower and higher (the
+        :class:`Realisation`'s ``stressed``): a plan only the exact model
+        can follow (a flip at 24 m/s on a knife's edge) falls apart there.
+        The cost is one LQR design and N steps per car."""
         gains = self.controller.design(t_s, states, inputs)
         _, w = self.controller.reference(inputs)
         n = len(t_s)
         x, a = np.asarray(states[0], dtype=float).copy(), np.asarray(inputs[0], dtype=float).copy()
-        pending = deque(w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1))
-        xs, us = self._rollout(gains, x, a, pending, w[0].copy(), 0, n - 1)
-        return np.vstack([x[None, :], xs]), np.vstack([a[None, :], us])
+        delayed = [w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1)]
+        xs, us = self._rollout(gains, x, a, deque(c.copy() for c in delayed), w[0].copy(), 0, n - 1)
+        stressed = []
+        for step in self._stress_steps:
+            xv, _ = self._rollout(gains, x.copy(), a.copy(), deque(c.copy() for c in delayed), w[0].copy(), 0,
+                                  n - 1, step=step)
+            stressed.append(np.vstack([x[None, :], xv]))
+        return Realisation(np.vstack([x[None, :], xs]), np.vstack([a[None, :], us]), tuple(stressed))
 
     def stats(self) -> dict[str, float]:
         """Saturation share and timing of the control steps and of the Riccati designs."""
@@ -550,6 +575,22 @@ class TrackingExecutor:
                 "control_step_ms_p99": float(np.percentile(ms, 99)) if len(ms) else 0.0,
                 "riccati_ms_median": float(np.median(ric)) if len(ric) else 0.0,
                 "riccati_ms_max": float(np.max(ric)) if len(ric) else 0.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class Realisation:
+    """A plan as the controller would drive it (:meth:`TrackingExecutor.realise`).
+
+    Attributes:
+        states: (N, 6) the nominal car's states at the plan's samples.
+        inputs: (N, 2) the inputs its actuators applied.
+        stressed: the states (N, 6) of the same drive on each stressed car
+            (:attr:`TrackingExecutor.stress_friction`; empty without).
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    stressed: tuple[np.ndarray, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)

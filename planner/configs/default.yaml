@@ -39,6 +39,7 @@ primitives:                    # motion primitive families and their drivability
   straight_reach_beta_rad: 0.4     # [rad] offer straight targets from |beta| up to this
   straight_reach_r_radps: 0.5      # [rad/s] ... and |r| up to this
   straight_speed_fractions: [-1.0, -0.5, 0.0, 0.5, 1.0]   # [-]
+  straight_slip_ramp: false     # the straight family's speed follows its rear-slip ramp (rate-limited from the start's), not a constant rate from its start
   # Bicycle family (linear tyres, paper eq. 8).
   bicycle_enabled: true        # also expand bicycle primitives near straight driving
   bicycle_beta_lin_rad: 0.1    # [rad] beta_lin, |beta| bound of the linear region
@@ -116,6 +117,9 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit
   transient_beta_max_rad: 1.0  # [rad] transient children ending beyond this |beta| are dropped (1.3 without a plant)
   beta_max_rad: 1.3            # [rad] a plan whose realisation (as the controller would drive it) goes beyond is not committed
+  straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)
+  esm_moves: false             # tracked plans: the ESM family only holds the start's equilibrium (its moves are not trajectories of the model)
+  stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
 
 refine:                        # refinement of each searched plan into a locally optimal one (planner/refine.py)
   enabled: false               # the search always runs first; true = also solve the horizon NLP from its plan

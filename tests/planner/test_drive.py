@@ -263,7 +263,9 @@ class _SpinningPlant:
         return self.x
 
     def realise(self, t_s, states, inputs):
-        return states, inputs
+        from planner.tracking import Realisation
+
+        return Realisation(states, inputs)
 
     def stats(self):
         return {k: 0.0 for k in ("saturation_share", "control_step_ms_p50", "control_step_ms_p99",

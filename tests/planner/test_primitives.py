@@ -145,3 +145,43 @@ def test_bicycle_children_need_a_start_inside_the_linear_region(lib):
     calm = lib.batch(StartKey(10.0, 0.0, 0.0, 0.0, 0.04))
     assert not np.any(spin.family == Family.BICYCLE)
     assert np.any(calm.family == Family.BICYCLE)
+
+
+def test_a_straight_slip_ramp_is_a_full_reference(manifold):
+    """From full throttle on the straight (lam at the traction peak), the
+    straight family's hardest braking child: fed to the full model, its
+    inputs reproduce its speed with ``straight_slip_ramp`` (the slip ramps
+    down at its rate limit, 0.4 s, and the speed follows the straight-line
+    acceleration along the ramp), but not with the constant-rate speed of
+    the default, which brakes from the first sample."""
+    import dataclasses
+
+    from esm.model import StateIndex as S
+    from esm.simulate import simulate
+
+    veh, sur = load_vehicle(), load_surface()
+    cfg = load_planner_config()
+    on = dataclasses.replace(cfg, primitives=dataclasses.replace(cfg.primitives, straight_slip_ramp=True))
+    lim = longitudinal_limits(veh, sur)
+    k = StartKey(15.0, 0.0, 0.0, 0.0, float(lim.lam_accel))
+    gaps = {}
+    for name, c in (("constant", cfg), ("ramp", on)):
+        lib = PrimitiveLibrary(manifold, veh, sur, c)
+        b = lib.batch(k)
+        st = np.flatnonzero(b.family == Family.STRAIGHT)
+        i = int(st[np.argmin(b.v_mps[st])])                    # the hardest braking straight child
+        fs = lib.fine(k, i)
+        t = np.arange(lib.M + 1) * lib.dt
+        x0 = np.array([0.0, 0.0, 0.0, k.v_mps, 0.0, 0.0])
+        sim = simulate(veh, sur, x0, t, np.column_stack([fs.delta_rad, fs.lam]))
+        gaps[name] = float(np.max(np.abs(sim.states[:, S.V] - fs.v_mps)))
+        if name == "ramp":
+            # The slip leaves the traction peak at the rate limit, and the end lies on the speed lattice.
+            assert np.max(np.abs(np.diff(fs.lam))) <= c.primitives.lam_rate_max_ps * lib.dt + 1e-12
+            assert fs.lam[0] == pytest.approx(k.lam) and fs.lam[-1] < 0.0
+            q = c.primitives.lattice_v_mps
+            assert b.v_mps[i] / q == pytest.approx(round(b.v_mps[i] / q), abs=1e-9)
+            # Full braking comes only after the slip has come down: less speed lost than the limit allows.
+            assert 15.0 - b.v_mps[i] < lim.brake_max_mps2 * lib.Ts
+    assert gaps["ramp"] < 0.02
+    assert gaps["constant"] > 0.3
