@@ -22,8 +22,12 @@ m) along the road. Two placements:
 
 The acceptance is at most +20 % for 10 obstacles.
 
+The test runs in C, as in the search (``compiled``); ``--numpy-check`` runs
+its numpy path instead, as without a C compiler (the same answers, so the
+same plans).
+
     .venv/bin/python bench/bench_obstacles.py [--runs N] [--track mixed_circuit] [--counts 0 10 50]
-        [--placements beside road]
+        [--placements beside road] [--numpy-check]
 """
 from __future__ import annotations
 
@@ -37,6 +41,7 @@ from esm.params import load_surface, load_vehicle
 from planner.config import load_planner_config
 from planner.drive import drive, start_state
 from planner.road import Circle, Rectangle, load_road, parse_obstacles
+from planner.road.obstacles import SweptCheck
 from planner.search import Planner
 
 ACCEPT_RATIO_10 = 1.20
@@ -93,6 +98,7 @@ def main() -> None:
     ap.add_argument("--track", default="mixed_circuit")
     ap.add_argument("--counts", type=int, nargs="*", default=[0, 10, 50])
     ap.add_argument("--placements", nargs="*", default=["beside", "road"], choices=sorted(OFFSET_M))
+    ap.add_argument("--numpy-check", action="store_true", help="the obstacle test's numpy path, not its C")
     args = ap.parse_args()
     veh, sur = load_vehicle(), load_surface()
     m = load_or_build(veh, sur)
@@ -109,6 +115,9 @@ def main() -> None:
             planner = Planner(m, road, veh, sur, cfg)                  # cold primitive cache, as a new drive
             timed = None
             if planner.obstacle_check is not None:
+                if args.numpy_check:
+                    planner.obstacle_check = SweptCheck(road.obstacles, veh.length_m, veh.width_m,
+                                                        cfg.road.road_margin_m)
                 timed = planner.obstacle_check = TimedCheck(planner.obstacle_check)
             t0 = time.perf_counter()
             res = drive(planner, start_state(road, v0), keep_plans=True)
@@ -128,7 +137,8 @@ def main() -> None:
                   f"{total:.2f} s ({100 * st['share'][-1]:.1f} % in the obstacle test), smallest clearance "
                   f"{res.obstacle_clearance_m:.2f} m, drive wall {wall:.1f} s", flush=True)
     med0, tot0 = np.median(stats[(0, "")]["median"]), np.median(stats[(0, "")]["total"])
-    print(f"\n{base.name}, medians of {args.runs} runs (ratios to no obstacles):")
+    how = "numpy" if args.numpy_check else "C"
+    print(f"\n{base.name}, obstacle test in {how}, medians of {args.runs} runs (ratios to no obstacles):")
     for case in cases:
         st = stats[case]
         med, tot = np.median(st["median"]), np.median(st["total"])

@@ -436,9 +436,10 @@ class Planner:
                                         threads=threads)
         self.raster = RoadRaster(road, config.road.raster_cell_m, compiled=compiled)
         #: The obstacle test of every batch (:class:`planner.road.obstacles.SweptCheck`, keeping
-        #: ``road.road_margin_m`` from every obstacle); None without obstacles (the search as before).
+        #: ``road.road_margin_m`` from every obstacle; in C with ``compiled``, the same answers);
+        #: None without obstacles (the search as before).
         self.obstacle_check = (SweptCheck(road.obstacles, vehicle.length_m, vehicle.width_m,
-                                          config.road.road_margin_m) if road.obstacles else None)
+                                          config.road.road_margin_m, compiled=compiled) if road.obstacles else None)
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
                                              timing.primitive_duration_s)

@@ -53,7 +53,9 @@ the guarantee explained there.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import logging
 import math
 import weakref
 from pathlib import Path
@@ -584,6 +586,271 @@ def first_contact(obstacles: Sequence[Obstacle], x: float, y: float, psi: float,
 
 # ------------------------------------------------------- the search's test
 
+#: C of :class:`SweptCheck` with ``compiled``. ``piece_distance`` is
+#: :func:`rectangle_piece_distance` for one box and one piece, and
+#: ``requirement`` is :meth:`SweptCheck.requirement_m` for one child: the
+#: numpy arithmetic in the same order, compiled without fused multiply-adds,
+#: with numpy's cosines and sines, so the same numbers for finite input.
+#: ``swept_clear`` is all of :meth:`SweptCheck.clear`: the broad phase, the
+#: candidate pieces in the node frame, the bounding-circle filter of each
+#: (child, check, piece) triple, the requirement (once per child, only if a
+#: triple is near) and the exact distance. A child stops at its first failed
+#: check, and a distance stops as soon as it is known to be short.
+#: ``piece_distances`` and ``requirements`` run the two kernels over arrays,
+#: for the tests.
+_SWEPT_C = r"""
+#include <math.h>
+#include <stdlib.h>
+
+/* The distance, or as soon as it is known to be below `below`, a value below it (with below = -inf:
+   the distance). qx, qy: scratch of n doubles each. */
+static double piece_distance(double px, double py, double c, double s, double a, double b,
+                             const double* vx, const double* vy, const double* nx, const double* ny,
+                             long long n, double radius, double below, double* qx, double* qy) {
+  double d_vertex = INFINITY, d_corner = INFINITY;
+  double xlo = INFINITY, xhi = -INFINITY, ylo = INFINITY, yhi = -INFINITY;
+  long long i;
+  int apart;
+  for (i = 0; i < n; ++i) {
+    double dx = vx[i] - px, dy = vy[i] - py;
+    double x = c * dx + s * dy, y = -s * dx + c * dy;
+    double ux = fabs(x) - a, uy = fabs(y) - b, t;
+    t = hypot(ux > 0.0 ? ux : 0.0, uy > 0.0 ? uy : 0.0);
+    if (radius > 0.0) { t -= radius; return t > 0.0 ? t : 0.0; }
+    if (t < below) return t;                             /* the distance is at most t */
+    if (t < d_vertex) d_vertex = t;
+    qx[i] = x; qy[i] = y;
+    if (x < xlo) xlo = x;
+    if (x > xhi) xhi = x;
+    if (y < ylo) ylo = y;
+    if (y > yhi) yhi = y;
+  }
+  apart = xlo > a || xhi < -a || ylo > b || yhi < -b;
+  for (i = 0; i < n && !apart; ++i) {
+    double mx = c * nx[i] + s * ny[i], my = -s * nx[i] + c * ny[i];
+    apart = mx * qx[i] + my * qy[i] < -(a * fabs(mx) + b * fabs(my));
+  }
+  if (!apart) return 0.0;
+  for (i = 0; i < n; ++i) {
+    long long j = i + 1 < n ? i + 1 : 0;
+    double ex = qx[j] - qx[i], ey = qy[j] - qy[i];
+    double e2 = ex * ex + ey * ey;
+    int k;
+    for (k = 0; k < 4; ++k) {
+      double wx = (k < 2 ? a : -a) - qx[i], wy = (k == 0 || k == 3 ? b : -b) - qy[i];
+      double t = (wx * ex + wy * ey) / e2, d;
+      t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+      d = hypot(wx - t * ex, wy - t * ey);
+      if (d < below) return d;
+      if (d < d_corner) d_corner = d;
+    }
+  }
+  return d_vertex < d_corner ? d_vertex : d_corner;
+}
+
+int piece_distances(const double* px, const double* py, const double* c, const double* s, long long m,
+                    double a, double b, const double* vx, const double* vy, const double* nx,
+                    const double* ny, long long n, double radius, double* out) {
+  long long i;
+  double* q = (double*) malloc(2 * (size_t) n * sizeof(double));
+  if (!q) return 1;
+  for (i = 0; i < m; ++i)
+    out[i] = piece_distance(px[i], py[i], c[i], s[i], a, b, vx, vy, nx, ny, n, radius, -INFINITY, q, q + n);
+  free(q);
+  return 0;
+}
+
+/* SweptCheck.requirement_m of one child: check poses x, y (K,) with the cosines and sines of their
+   headings c, s and the headings psi, in the node frame (the node itself, the origin, comes first);
+   out (K + 1,). The numpy arithmetic in the same order. */
+static void requirement(const double* x, const double* y, const double* c, const double* s, const double* psi,
+                        long long K, double stray, double chord, double length, double width, double two_rho,
+                        double margin, double* out) {
+  double prev = 0.0;
+  long long k;
+  for (k = 0; k < K; ++k) {
+    double xa = k ? x[k - 1] : 0.0, ya = k ? y[k - 1] : 0.0, pa = k ? psi[k - 1] : 0.0;
+    double ca = k ? c[k - 1] : 1.0, sa = k ? s[k - 1] : 0.0;
+    double dx = x[k] - xa, dy = y[k] - ya, dpsi = fabs(psi[k] - pa);
+    double ux = fabs(ca * dx + sa * dy), uy = fabs(ca * dy - sa * dx), sum = ux + uy, g, gap, need;
+    if (ux <= length && uy <= width) g = ux * uy / (sum > 1e-300 ? sum : 1e-300);
+    else g = 0.5 * hypot(dx, dy);
+    gap = g + two_rho * dpsi;
+    if (0.5 * chord < gap) gap = 0.5 * chord;
+    need = stray + gap + margin;
+    out[k] = k == 0 || need > prev ? need : prev;
+    prev = need;
+  }
+  out[K] = prev;
+}
+
+/* The pieces, in the world frame: P of them; piece j's vertices and outward edge normals at
+   [first[j], first[j + 1]) of vx, vy, nx, ny (a disc: its centre and an unused normal), its radius
+   (0 for a polygon) and bounding circle (cx, cy, bound); and the car and margin. */
+typedef struct {
+  long long P;
+  const long long* first;
+  const double *vx, *vy, *nx, *ny, *radius, *cx, *cy, *bound;
+  double length, width, rho, margin;
+} pieces_t;
+
+/* A batch of C children with K checks: the check poses xc, yc, psic in the node frame with the
+   cosines cp and sines sp of their headings ((C, K) each, row by row); stray, chord ((C,) each). */
+typedef struct {
+  long long C, K;
+  const double *xc, *yc, *cp, *sp, *psic, *stray, *chord;
+} batch_t;
+
+#define BATCH_ARRAYS(bt) \
+  long long C = (bt)->C, K = (bt)->K; \
+  const double *xc = (bt)->xc, *yc = (bt)->yc, *cp = (bt)->cp, *sp = (bt)->sp, *psic = (bt)->psic, \
+               *stray = (bt)->stray, *chord = (bt)->chord
+
+int requirements(const pieces_t* pc, const batch_t* bt, double* out) {
+  BATCH_ARRAYS(bt);
+  long long i;
+  for (i = 0; i < C; ++i)
+    requirement(xc + i * K, yc + i * K, cp + i * K, sp + i * K, psic + i * K, K, stray[i], chord[i], pc->length,
+                pc->width, 2.0 * pc->rho, pc->margin, out + i * (K + 1));
+  return 0;
+}
+
+/* SweptCheck.clear: ok[i] = 0 if child rows[i] of the batch, placed at the node (x0, y0) turned by
+   (c0, s0), is refused, else 1. Pieces whose bounding circle is reach or more from the node are
+   skipped. Returns 1 if out of memory. */
+int swept_clear(const pieces_t* pc, const batch_t* bt, const long long* rows, long long nrows,
+                double x0, double y0, double c0, double s0, double reach, double extra, unsigned char* ok) {
+  BATCH_ARRAYS(bt);
+  long long j, m, i, k, n = 0, nv = 0, nmax = 0, at = 0;
+  double a = 0.5 * pc->length, b = 0.5 * pc->width, two_rho = 2.0 * pc->rho, margin_extra = pc->margin + extra;
+  double *buf, *mvx, *mvy, *mnx, *mny, *mcx, *mcy, *pad, *qx, *qy, *req;
+  long long *cand, *v0;
+  (void) C;
+  for (i = 0; i < nrows; ++i) ok[i] = 1;
+  for (j = 0; j < pc->P; ++j)                                        /* the broad phase (candidates) */
+    if (hypot(pc->cx[j] - x0, pc->cy[j] - y0) - pc->bound[j] < reach) {
+      long long len = pc->first[j + 1] - pc->first[j];
+      ++n; nv += len;
+      if (len > nmax) nmax = len;
+    }
+  if (n == 0 || nrows == 0) return 0;
+  buf = (double*) malloc((size_t) (4 * nv + 3 * n + 2 * nmax + K + 1) * sizeof(double));
+  cand = (long long*) malloc((size_t) (2 * n + 1) * sizeof(long long));
+  if (!buf || !cand) { free(buf); free(cand); return 1; }
+  mvx = buf; mvy = mvx + nv; mnx = mvy + nv; mny = mnx + nv;
+  mcx = mny + nv; mcy = mcx + n; pad = mcy + n; qx = pad + n; qy = qx + nmax; req = qy + nmax;
+  v0 = cand + n;
+  /* the candidates in the node frame (ConvexPiece.moved); candidate m's vertices at [v0[m], v0[m + 1]) */
+  for (j = 0, m = 0; j < pc->P; ++j) {
+    long long v;
+    double dx, dy;
+    if (!(hypot(pc->cx[j] - x0, pc->cy[j] - y0) - pc->bound[j] < reach)) continue;
+    cand[m] = j; v0[m] = at;
+    for (v = pc->first[j]; v < pc->first[j + 1]; ++v, ++at) {
+      dx = pc->vx[v] - x0; dy = pc->vy[v] - y0;
+      mvx[at] = c0 * dx + s0 * dy; mvy[at] = -s0 * dx + c0 * dy;
+      mnx[at] = c0 * pc->nx[v] + s0 * pc->ny[v]; mny[at] = -s0 * pc->nx[v] + c0 * pc->ny[v];
+    }
+    dx = pc->cx[j] - x0; dy = pc->cy[j] - y0;
+    mcx[m] = c0 * dx + s0 * dy; mcy[m] = -s0 * dx + c0 * dy;
+    pad[m] = pc->bound[j] + pc->rho;
+    ++m;
+  }
+  v0[n] = at;
+  for (i = 0; i < nrows; ++i) {
+    long long r = rows[i], o = r * K;
+    double coarse = stray[r] + 0.5 * chord[r] + margin_extra;      /* >= the requirement */
+    int have_req = 0;
+    for (k = 0; k <= K && ok[i]; ++k) {
+      double px = k ? xc[o + k - 1] : 0.0, py = k ? yc[o + k - 1] : 0.0;
+      double c = k ? cp[o + k - 1] : 1.0, s = k ? sp[o + k - 1] : 0.0;
+      for (m = 0; m < n; ++m) {
+        double dx = px - mcx[m], dy = py - mcy[m], need;
+        /* far from the bounding circle? (hypot >= |dx|, |dy|: the first two tests only save time) */
+        if (fabs(dx) - pad[m] >= coarse || fabs(dy) - pad[m] >= coarse || !(hypot(dx, dy) - pad[m] < coarse))
+          continue;
+        if (!have_req) {
+          requirement(xc + o, yc + o, cp + o, sp + o, psic + o, K, stray[r], chord[r], pc->length, pc->width,
+                      two_rho, pc->margin, req);
+          have_req = 1;
+        }
+        need = req[k] + extra;
+        if (piece_distance(px, py, c, s, a, b, mvx + v0[m], mvy + v0[m], mnx + v0[m], mny + v0[m],
+                           v0[m + 1] - v0[m], pc->radius[cand[m]], need, qx, qy) < need) {
+          ok[i] = 0;
+          break;
+        }
+      }
+    }
+  }
+  free(buf);
+  free(cand);
+  return 0;
+}
+"""
+
+
+class _CPieces(ctypes.Structure):
+    """``pieces_t`` of :data:`_SWEPT_C`."""
+
+    _fields_ = ([("P", ctypes.c_longlong)]
+                + [(name, ctypes.c_void_p)
+                   for name in ("first", "vx", "vy", "nx", "ny", "radius", "cx", "cy", "bound")]
+                + [(name, ctypes.c_double) for name in ("length", "width", "rho", "margin")])
+
+
+def _swept_kernels() -> dict | None:
+    """The functions of :data:`_SWEPT_C` by name (compiled once, cached on
+    disk, loaded once per process), or None without a C compiler or if it
+    fails (a warning, once; numpy then does the same)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from esm.common.compiled import compiled_library
+        built = compiled_library("swept_check", _SWEPT_C)
+        if built.library is None:
+            logging.getLogger(__name__).warning("obstacle test: numpy, not C (%s)", built.reason)
+            _KERNELS = {}
+        else:
+            lib = ctypes.CDLL(str(built.library))
+            vp, i64, f64 = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double   # vp: addresses of arrays
+            lib.swept_clear.argtypes = [vp, vp, vp, i64] + [f64] * 6 + [vp]
+            lib.requirements.argtypes = [vp, vp, vp]
+            lib.piece_distances.argtypes = [vp] * 4 + [i64, f64, f64] + [vp] * 4 + [i64, f64, vp]
+            _KERNELS = {"clear": lib.swept_clear, "requirements": lib.requirements,
+                        "distances": lib.piece_distances}
+    return _KERNELS or None
+
+
+_KERNELS: dict | None = None
+
+
+class _CBatch(ctypes.Structure):
+    """``batch_t`` of :data:`_SWEPT_C`."""
+
+    _fields_ = ([("C", ctypes.c_longlong), ("K", ctypes.c_longlong)]
+                + [(name, ctypes.c_void_p) for name in ("xc", "yc", "cp", "sp", "psic", "stray", "chord")])
+
+
+class _Prepared:
+    """What :meth:`SweptCheck.clear` needs of a batch beyond the node, kept
+    while the batch lives: ``reach_m`` (:meth:`SweptCheck.reach_m`) and, for
+    the compiled test, once the batch first meets an obstacle (:meth:`fill`),
+    the cosines and sines of its check headings (numpy's) and its
+    ``batch_t`` for the C, at ``address``."""
+
+    __slots__ = ("reach_m", "arrays", "c_batch", "address")
+
+    def __init__(self, reach_m: float):
+        self.reach_m, self.arrays, self.c_batch, self.address = reach_m, None, None, 0
+
+    def fill(self, batch) -> None:
+        f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731 - the batch's own arrays, as a rule
+        xc, yc, psi = f(batch.xc_m), f(batch.yc_m), f(batch.psic_rad)
+        self.arrays = (xc, yc, np.cos(psi), np.sin(psi), psi, f(batch.stray_m), f(batch.chord_m))  # kept for the C
+        self.c_batch = _CBatch(*xc.shape, *(a.ctypes.data for a in self.arrays))
+        self.address = ctypes.addressof(self.c_batch)
+
+
 class SweptCheck:
     """The planner's obstacle test of a batch of primitives placed at a node.
 
@@ -620,43 +887,90 @@ class SweptCheck:
     Broad phase: a batch reaches at most ``reach`` (the farthest check CoG,
     plus the half-diagonal, plus the largest ``stray + chord / 2`` and the
     margin) from its node; pieces whose bounding circle is farther are
-    skipped (no obstacle near: one small vector operation). Then, per piece,
-    a (child, check) pair whose CoG is farther than ``rho + R + stray + chord
-    / 2 + margin`` from the piece's bounding circle (radius ``R``) passes
-    without the exact test.
+    skipped (without obstacles near, nothing else is done). Then a check
+    whose CoG is farther than ``rho + R + stray + chord / 2 + margin`` from
+    a piece's bounding circle (radius ``R``) keeps ``stray + chord / 2 +
+    margin``, at least its requirement, from that piece, and skips its exact
+    test: numpy skips the (child, check) pairs far from every candidate
+    piece, the C each far (child, check, piece) triple.
+
+    Cost: ``reach`` depends only on the batch and is computed once per batch.
+    With ``compiled`` (the search's), :meth:`clear` is one C call
+    (:data:`_SWEPT_C`) on the batch's own arrays, plus the cosines and sines
+    of its check headings, computed when the batch first meets an obstacle
+    (before that, the broad phase is one small vector operation). Its
+    distances and requirements are numpy's numbers, and its filter only
+    skips exact tests that could not fail, so it accepts and refuses the
+    same children as the numpy path (tested). It reuses buffers of its own:
+    one thread at a time per instance.
 
     Args:
         obstacles: the road's obstacles.
         length_m, width_m: the car's footprint [m].
         margin_m: extra clearance [m] beyond the guarantee.
+        compiled: run :meth:`clear` in C (compiled once, cached on disk);
+            without a C compiler numpy is used.
     """
 
     _CACHE_MAX = 50_000
 
-    def __init__(self, obstacles: Sequence[Obstacle], length_m: float, width_m: float, margin_m: float):
+    def __init__(self, obstacles: Sequence[Obstacle], length_m: float, width_m: float, margin_m: float,
+                 compiled: bool = False):
         self.pieces = tuple(p for _, p in all_pieces(obstacles))
         self.length_m, self.width_m = float(length_m), float(width_m)
         self.margin_m = float(margin_m)
         self.rho_m = 0.5 * math.hypot(length_m, width_m)
         self._centres = np.array([p.centre for p in self.pieces]).reshape(-1, 2)
         self._bounds = np.array([p.bound_m for p in self.pieces])
-        self._reach: dict[int, tuple[weakref.ref, float]] = {}
+        self._prepared: dict[int, tuple[weakref.ref, _Prepared]] = {}
+        self._kernels = _swept_kernels() if compiled and self.pieces else None
+        if self._kernels is not None:
+            verts = [p.vertices for p in self.pieces]
+            norms = [p.normals if len(p.normals) else np.zeros((1, 2)) for p in self.pieces]  # a disc: unused
+            first = np.concatenate([[0], np.cumsum([len(v) for v in verts])]).astype(np.int64)
+            columns = [np.ascontiguousarray(np.concatenate(c), dtype=np.float64)
+                       for c in ([v[:, 0] for v in verts], [v[:, 1] for v in verts], [n[:, 0] for n in norms],
+                                 [n[:, 1] for n in norms], [[p.radius_m] for p in self.pieces],
+                                 [self._centres[:, 0]], [self._centres[:, 1]], [self._bounds])]
+            self._c_arrays = (first, *columns)                        # kept: the C reads them
+            self._c_pieces = _CPieces(len(self.pieces), *(a.ctypes.data for a in self._c_arrays),
+                                      self.length_m, self.width_m, self.rho_m, self.margin_m)
+            self._c_pieces_address = ctypes.addressof(self._c_pieces)
+            self._grow(256)
+
+    @property
+    def compiled(self) -> bool:
+        """True if :meth:`clear` runs in C."""
+        return self._kernels is not None
+
+    def _grow(self, n: int) -> None:
+        """Buffers of the compiled call for ``n`` children (rows in, answers out)."""
+        self._rows = np.empty(n, dtype=np.int64)
+        self._ok = np.empty(n, dtype=bool)
+        self._rows_address, self._ok_address = self._rows.ctypes.data, self._ok.ctypes.data
+
+    def _prepare(self, batch) -> _Prepared:
+        """The per-batch part of the test (cached while ``batch`` lives)."""
+        key = id(batch)
+        hit = self._prepared.get(key)
+        if hit is not None and hit[0]() is batch:
+            return hit[1]
+        if len(batch) == 0:
+            prep = _Prepared(0.0)
+        else:
+            xc, yc = batch.xc_m, batch.yc_m
+            prep = _Prepared(math.sqrt(float(np.max(xc * xc + yc * yc))) + self.rho_m + self.margin_m
+                             + float(np.max(batch.stray_m + 0.5 * batch.chord_m)))
+        if len(self._prepared) >= self._CACHE_MAX:
+            self._prepared.clear()
+        # The entry goes with its batch (the callback; a reference dropped by clear() never calls back).
+        self._prepared[key] = (weakref.ref(batch, lambda _, k=key, d=self._prepared: d.pop(k, None)), prep)
+        return prep
 
     def reach_m(self, batch) -> float:
         """How far [m] from its node any child of ``batch`` may need the
         obstacles looked at (cached per batch)."""
-        hit = self._reach.get(id(batch))
-        if hit is not None and hit[0]() is batch:
-            return hit[1]
-        if len(batch) == 0:
-            r = 0.0
-        else:
-            r = (float(np.max(np.hypot(batch.xc_m, batch.yc_m))) + self.rho_m + self.margin_m
-                 + float(np.max(batch.stray_m + 0.5 * batch.chord_m)))
-        if len(self._reach) >= self._CACHE_MAX:
-            self._reach.clear()
-        self._reach[id(batch)] = (weakref.ref(batch), r)
-        return r
+        return self._prepare(batch).reach_m
 
     def candidates(self, x0: float, y0: float, reach_m: float) -> np.ndarray:
         """Indices of the pieces whose bounding circle comes within
@@ -693,17 +1007,32 @@ class SweptCheck:
         stray_m, chord_m``), placed at the node ``(x0, y0, psi0)`` [m, m,
         rad], keeps clear of every obstacle at every integration step, by the
         margin plus ``extra_m`` [m]."""
-        ok = np.ones(len(rows), dtype=bool)
-        if len(rows) == 0:
-            return ok
-        cand = self.candidates(x0, y0, self.reach_m(batch) + extra_m)
+        n = len(rows)
+        if n == 0 or not self.pieces:
+            return np.ones(n, dtype=bool)
+        prep = self._prepare(batch)
+        reach = prep.reach_m + extra_m
+        c0, s0 = math.cos(psi0), math.sin(psi0)
+        if self._kernels is not None:
+            if prep.c_batch is None:                           # the batch's first obstacle?
+                if len(self.candidates(x0, y0, reach)) == 0:
+                    return np.ones(n, dtype=bool)
+                prep.fill(batch)
+            if n > len(self._rows):
+                self._grow(2 * n)
+            self._rows[:n] = rows
+            if self._kernels["clear"](self._c_pieces_address, prep.address, self._rows_address, n, x0, y0, c0, s0,
+                                      reach, extra_m, self._ok_address):
+                raise MemoryError("obstacle test: out of memory")
+            return self._ok[:n].copy()
+        ok = np.ones(n, dtype=bool)
+        cand = self.candidates(x0, y0, reach)
         if len(cand) == 0:
             return ok
-        c0, s0 = math.cos(psi0), math.sin(psi0)
         local = [self.pieces[i].moved(x0, y0, c0, s0) for i in cand]
         xc, yc = batch.xc_m[rows], batch.yc_m[rows]
         coarse = batch.stray_m[rows] + 0.5 * batch.chord_m[rows] + (self.margin_m + extra_m)   # >= the requirement
-        near = np.zeros((len(rows), xc.shape[1] + 1), dtype=bool)
+        near = np.zeros((n, xc.shape[1] + 1), dtype=bool)                     # (child, check) near any piece
         for p in local:
             pad = p.bound_m + self.rho_m
             near[:, 1:] |= np.hypot(xc - p.centre[0], yc - p.centre[1]) - pad < coarse[:, None]
@@ -724,3 +1053,41 @@ class SweptCheck:
         bad[nr] = dist < req[nr]
         ok[sub[bad.any(axis=1)]] = False
         return ok
+
+    # ------------------------------------------------ the kernels, for tests
+
+    def _compiled_kernels(self) -> dict:
+        if self._kernels is None:
+            raise RuntimeError("the obstacle test is not compiled")
+        return self._kernels
+
+    def requirement_c(self, batch) -> np.ndarray:
+        """:meth:`requirement_m` of every child of ``batch`` by the C kernel.
+
+        Raises:
+            RuntimeError: the test is not compiled."""
+        kernels = self._compiled_kernels()
+        prep = _Prepared(0.0)
+        prep.fill(batch)
+        C, K = batch.xc_m.shape
+        out = np.empty((C, K + 1))
+        kernels["requirements"](self._c_pieces_address, prep.address, out.ctypes.data)
+        return out
+
+    def piece_distances_c(self, px, py, psi, piece: ConvexPiece) -> np.ndarray:
+        """:func:`rectangle_piece_distance` of the car's footprints at ``(px,
+        py, psi)`` (1-d arrays) and ``piece`` by the C kernel.
+
+        Raises:
+            RuntimeError: the test is not compiled."""
+        kernels = self._compiled_kernels()
+        px, py, psi = (np.ascontiguousarray(v, dtype=np.float64) for v in np.broadcast_arrays(px, py, psi))
+        c, s = np.cos(psi), np.sin(psi)
+        normals = piece.normals if len(piece.normals) else np.zeros((1, 2))
+        vx, vy, nx, ny = (np.ascontiguousarray(v, dtype=np.float64) for v in (*piece.vertices.T, *normals.T))
+        out = np.empty(len(px))
+        if kernels["distances"](px.ctypes.data, py.ctypes.data, c.ctypes.data, s.ctypes.data, len(px),
+                                0.5 * self.length_m, 0.5 * self.width_m, vx.ctypes.data, vy.ctypes.data,
+                                nx.ctypes.data, ny.ctypes.data, len(vx), piece.radius_m, out.ctypes.data):
+            raise MemoryError("obstacle test: out of memory")
+        return out

@@ -1,9 +1,10 @@
 """Static obstacles: exact distances with known answers, the search's swept
 test (a cone grazed between two check sub-steps is refused; no accepted
-child of a real batch touches an obstacle at any integration step), road
-and x, y placement giving the same check, every bad input (exit 2 naming
-the file, the obstacle and the field), and a wall that blocks the road
-(``no_plan`` with the blocked reason, exit 1, a summary.json)."""
+child of a real batch touches an obstacle at any integration step; its C
+gives numpy's numbers and answers, and numpy stands in without a compiler),
+road and x, y placement giving the same check, every bad input (exit 2
+naming the file, the obstacle and the field), and a wall that blocks the
+road (``no_plan`` with the blocked reason, exit 1, a summary.json)."""
 from __future__ import annotations
 
 import dataclasses
@@ -25,7 +26,8 @@ from planner.errors import PlannerError, RoadError
 from planner.primitives import StartKey
 from planner.road import Circle, Polygon, Rectangle, footprint_clearance, load_road, shipped_tracks
 from planner.road.loader import shipped_obstacle_files
-from planner.road.obstacles import SweptCheck, parse_obstacles
+import planner.road.obstacles as obstacles_module
+from planner.road.obstacles import SweptCheck, parse_obstacles, rectangle_piece_distance
 from planner.search import Planner
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -168,10 +170,105 @@ def test_no_accepted_child_touches_an_obstacle_at_any_integration_step(manifold,
             if clearance(ob, 0.0, 0.0, 0.0) <= 0.5:
                 continue                                   # not over the node itself
             ok = SweptCheck([ob], veh.length_m, veh.width_m, 0.05).clear(batch, np.arange(len(batch)), 0.0, 0.0, 0.0)
+            ok_c = SweptCheck([ob], veh.length_m, veh.width_m, 0.05, compiled=True).clear(
+                batch, np.arange(len(batch)), 0.0, 0.0, 0.0)
+            assert np.array_equal(ok_c, ok)                # the C test (the search's): the same answers
             gap = footprint_clearance([ob], X, Y, P, veh.length_m, veh.width_m).min(axis=1)
             assert np.all(gap[ok] >= 0.05 - 1e-9), (k, j, gap[ok].min())
             accepted, refused = accepted + int(ok.sum()), refused + int((~ok).sum())
     assert accepted > 1000 and refused > 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class Batch:
+    """A batch of children (the fields the swept test reads)."""
+
+    xc_m: np.ndarray
+    yc_m: np.ndarray
+    psic_rad: np.ndarray
+    stray_m: np.ndarray
+    chord_m: np.ndarray
+
+    def __len__(self):
+        return len(self.xc_m)
+
+
+def random_batch(rng, children=300, checks=8):
+    """Children that drive and drift from the origin (heading 0): each check
+    0.1 s on at 3-20 m/s, side-slip up to 1 rad, turning up to 1 rad/s, some
+    standing still; ``stray`` and ``chord`` of plausible size."""
+    v = rng.uniform(3.0, 20.0, (children, 1)) * (rng.random((children, 1)) > 0.05)
+    psi = np.cumsum(rng.uniform(-0.1, 0.1, (children, checks)), axis=1)
+    course = psi + rng.uniform(-1.0, 1.0, (children, 1))
+    x, y = np.cumsum(0.1 * v * np.cos(course), axis=1), np.cumsum(0.1 * v * np.sin(course), axis=1)
+    step = np.hypot(np.diff(x, axis=1, prepend=0.0), np.diff(y, axis=1, prepend=0.0))
+    chord = np.max(step + 2.5 * np.abs(np.diff(psi, axis=1, prepend=0.0)), axis=1)
+    return Batch(x, y, psi, rng.uniform(0.0, 0.05, children), chord)
+
+
+def test_compiled_swept_check_gives_the_numpy_numbers_and_answers():
+    """The C kernels of the search's test: the exact distances and the
+    requirements are numpy's, bit for bit, and over random batches placed at
+    random nodes among 25 obstacles (circles, rectangles, a concave polygon)
+    the compiled test accepts and refuses exactly the children that numpy
+    does, which are those the definition (exact distance of every check pose
+    against its requirement, all pieces) refuses."""
+    rng = np.random.default_rng(11)
+    shapes = [Circle(1.0, 0.5, 0.25), Rectangle(0.3, -1.0, 4.5, 1.9, 0.7),
+              Polygon(((0.0, 0.0), (3.0, 0.0), (3.0, 3.0), (1.5, 1.0), (0.0, 3.0))),
+              Polygon(((0.0, 0.0), (2.0, -0.5), (3.0, 1.0), (1.5, 2.5), (-0.5, 1.5)))]   # convex pentagon
+    check = SweptCheck(shapes, L, W, 0.05, compiled=True)
+    if not check.compiled:
+        pytest.skip("no C compiler")
+    x, y, psi = rng.uniform(-6, 7, 4000), rng.uniform(-6, 7, 4000), rng.uniform(-4, 4, 4000)
+    touching = 0
+    for piece in check.pieces:
+        ref = rectangle_piece_distance(x, y, psi, 0.5 * L, 0.5 * W, piece)
+        assert np.array_equal(check.piece_distances_c(x, y, psi, piece), ref)
+        touching += int(np.sum(ref == 0.0))
+    assert touching > 500
+    for _ in range(3):
+        batch = random_batch(rng)
+        req = check.requirement_m(batch.xc_m, batch.yc_m, batch.psic_rad, batch.stray_m, batch.chord_m)
+        assert np.array_equal(check.requirement_c(batch), req)
+    accepted = refused = 0
+    for trial in range(6):
+        x0, y0, psi0 = rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-4, 4)
+        c0, s0 = math.cos(psi0), math.sin(psi0)
+        obstacles = []
+        for j in range(24):                       # near the node, none over it
+            u, v = rng.uniform(-5.0, 30.0), rng.uniform(-20.0, 20.0)
+            cx, cy = x0 + c0 * u - s0 * v, y0 + s0 * u + c0 * v
+            obstacles.append(Circle(cx, cy, rng.uniform(0.1, 0.4)) if j % 3 else
+                             Rectangle(cx, cy, rng.uniform(0.5, 4.5), rng.uniform(0.3, 2.0), rng.uniform(-3, 3)))
+        obstacles.append(Polygon(tuple((x0 + c0 * a - s0 * b, y0 + s0 * a + c0 * b) for a, b in
+                                       ((6.0, 3.0), (9.0, 3.0), (9.0, 6.0), (7.5, 4.0), (6.0, 6.0)))))
+        obstacles = [o for o in obstacles if clearance(o, x0, y0, psi0) > 0.5]
+        by_numpy, by_c = SweptCheck(obstacles, L, W, 0.05), SweptCheck(obstacles, L, W, 0.05, compiled=True)
+        batch = random_batch(rng)
+        rows = np.flatnonzero(rng.random(len(batch)) < 0.9)
+        extra = 0.1 * (trial % 2)
+        ok = by_numpy.clear(batch, rows, x0, y0, psi0, extra)
+        assert np.array_equal(by_c.clear(batch, rows, x0, y0, psi0, extra), ok)
+        # The definition: every check pose (the node first) against its requirement, every piece.
+        X = np.concatenate([np.zeros((len(rows), 1)), batch.xc_m[rows]], axis=1)
+        Y = np.concatenate([np.zeros((len(rows), 1)), batch.yc_m[rows]], axis=1)
+        P = np.concatenate([np.zeros((len(rows), 1)), batch.psic_rad[rows]], axis=1)
+        gap = footprint_clearance(obstacles, x0 + c0 * X - s0 * Y, y0 + s0 * X + c0 * Y, psi0 + P, L, W)
+        req = by_numpy.requirement_m(batch.xc_m[rows], batch.yc_m[rows], batch.psic_rad[rows],
+                                     batch.stray_m[rows], batch.chord_m[rows]) + extra
+        np.testing.assert_array_equal(ok, np.all(gap >= req, axis=1))
+        accepted, refused = accepted + int(ok.sum()), refused + int((~ok).sum())
+        assert by_c.clear(batch, rows, x0 + 500.0, y0, psi0).all()       # far from every obstacle
+    assert accepted > 300 and refused > 300
+
+
+def test_swept_check_falls_back_to_numpy_without_a_compiler(monkeypatch, caplog):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setattr(obstacles_module, "_KERNELS", None)          # as in a new process
+    check = SweptCheck([Circle(2.85, -0.2, 0.1)], L, W, 0.05, compiled=True)
+    assert not check.compiled and "numpy, not C" in caplog.text
+    assert not check.clear(diagonal_slide(1.4), np.array([0]), 0.0, 0.0, 0.0)[0]
 
 
 def test_road_and_xy_placement_give_the_same_check(tmp_path):
