@@ -372,6 +372,10 @@ class TrackingExecutor:
             nominal model (the prediction is the model's, the covariance is
             propagated with the committed reference's Jacobians); with
             noise-free measurements it is off (the estimate is the measurement).
+        stress_friction_share: :meth:`realise` also drives each plan on the
+            nominal car with the tyres' peak friction D this share [-] lower
+            and higher (0, the default: only on the nominal car; the drive
+            takes ``closed_loop.stress_friction_share``).
     """
 
     def __init__(self, plant: Plant, vehicle: Vehicle, surface: Surface, step_s: float,
