@@ -173,6 +173,10 @@ class PrimitivesConfig:
         doc="largest rear-slip rate of every primitive and of a refined plan (a large value lifts the limit)")
     transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                           doc="transient children ending with a larger |side-slip| are dropped")
+    transient_speed_margin_mps: float = field(
+        float, "m/s", low=0.0, high=5.0,
+        doc="transient children may go this far above the car's top speed v_max_mps (0: never above it); "
+            "a tracked car can be a little faster than its plan, and from above v_max no child would stay below")
     transient_rk4_step_s: float = field(float, "s", positive=True,
                                         doc="RK4 step of the transient rollouts, a whole multiple of "
                                             "'timing.integration_step_s'; the output samples between RK4 "
@@ -286,6 +290,10 @@ class ClosedLoopConfig:
                                     "reaches a larger |side-slip| anywhere is not committed")
     straight_slip_ramp: bool = field(bool, doc="tracked plans use primitives.straight_slip_ramp = true (the "
                                                "straight family's speed follows its rear-slip ramp)")
+    speed_margin_mps: float = field(
+        float, "m/s", low=0.0, high=5.0,
+        doc="tracked plans use primitives.transient_speed_margin_mps = this where larger: the measured car "
+            "can be a little above the top speed, and a root there had no child at all")
     stress_friction_share: float = field(
         float, "", low=0.0, high=0.5,
         doc="a plan is committed only if, driven by the controller on the nominal car with the tyres' peak "

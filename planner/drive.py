@@ -782,7 +782,10 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
     holds its start's equilibrium (measured on mixed_circuit: in the
     realisations, the position error grew by a median 0.28 m over an ESM
     move and 0.03 m over a transient; with the moves, 5 plans in a row
-    left the road as realised and the drive ended ``no_plan``)."""
+    left the road as realised and the drive ended ``no_plan``); and the
+    transients allowed ``closed_loop.speed_margin_mps`` above the top speed
+    (measured on BrandsHatch: the measured car at 30.02 m/s, just above the
+    30 m/s top speed, had no child at all; 6 of 8 failed cycles)."""
     prim, cl = config.primitives, config.closed_loop
     limit = cl.steer_rate_share * plant.steer_rate_limit_radps
     changes = {}
@@ -790,6 +793,8 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
         changes["delta_rate_max_radps"] = float(limit)
     if cl.transient_beta_max_rad < prim.transient_beta_max_rad:
         changes["transient_beta_max_rad"] = cl.transient_beta_max_rad
+    if cl.speed_margin_mps > prim.transient_speed_margin_mps:
+        changes["transient_speed_margin_mps"] = cl.speed_margin_mps
     if cl.straight_slip_ramp and not prim.straight_slip_ramp:
         changes["straight_slip_ramp"] = True
     if not cl.esm_moves:

@@ -661,7 +661,8 @@ class PrimitiveLibrary:
         sm = pending.result()
         veh = self.vehicle
         finite = np.isfinite(sm.xc_m).all(axis=1) & np.isfinite(sm.yc_m).all(axis=1) & np.isfinite(sm.v_end_mps)
-        ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= veh.v_max_mps)
+        v_top = veh.v_max_mps + self.config.primitives.transient_speed_margin_mps
+        ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= v_top)
               & (np.abs(sm.beta_end_rad) <= self.config.primitives.transient_beta_max_rad))
         return dataclasses.replace(sm, **{f.name: getattr(sm, f.name)[ok] for f in dataclasses.fields(sm)})
 

@@ -67,6 +67,7 @@ primitives:                    # motion primitive families and their drivability
   delta_rate_max_radps: 3.0    # [rad/s] steering rate limit (a large value, e.g. 1000, lifts it)
   lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit
   transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
+  transient_speed_margin_mps: 0.0  # [m/s] transient children may go this far above the car's top speed (0: never above it)
   transient_rk4_step_s: 0.04   # [s] RK4 step of the rollouts (output samples between nodes: cubic Hermite)
 
 costs:                         # cost (metres of progress lost), heuristic, envelope, prunes
@@ -116,6 +117,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   extra_margin_m: 0.25         # [m] extra clearance after a plan's first primitive: room for the tracking error
   steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit
   transient_beta_max_rad: 1.0  # [rad] transient children ending beyond this |beta| are dropped (1.3 without a plant)
+  speed_margin_mps: 0.5         # [m/s] tracked plans: transients may go this far above the top speed (the measured car can be a little faster than its plan)
   beta_max_rad: 1.3            # [rad] a plan whose realisation (as the controller would drive it) goes beyond is not committed
   straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)
   esm_moves: false             # tracked plans: the ESM family only holds the start's equilibrium (its moves are not trajectories of the model)

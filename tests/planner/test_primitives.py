@@ -147,41 +147,61 @@ def test_bicycle_children_need_a_start_inside_the_linear_region(lib):
     assert np.any(calm.family == Family.BICYCLE)
 
 
-def test_a_straight_slip_ramp_is_a_full_reference(manifold):
+@pytest.fixture(scope="module")
+def tracked_lib(manifold):
+    """The library a tracked car's planner uses (``lagged``: the closed-loop changes of
+    :func:`planner.drive.plant_limited_config`)."""
+    from planner.drive import plant_limited_config
+    from planner.plant import load_plant
+
+    cfg = plant_limited_config(load_planner_config(), load_plant("lagged"))
+    return PrimitiveLibrary(manifold, load_vehicle(), load_surface(), cfg)
+
+
+def test_a_straight_slip_ramp_is_a_full_reference(lib, tracked_lib):
     """From full throttle on the straight (lam at the traction peak), the
     straight family's hardest braking child: fed to the full model, its
     inputs reproduce its speed with ``straight_slip_ramp`` (the slip ramps
     down at its rate limit, 0.4 s, and the speed follows the straight-line
     acceleration along the ramp), but not with the constant-rate speed of
     the default, which brakes from the first sample."""
-    import dataclasses
-
     from esm.model import StateIndex as S
     from esm.simulate import simulate
 
-    veh, sur = load_vehicle(), load_surface()
-    cfg = load_planner_config()
-    on = dataclasses.replace(cfg, primitives=dataclasses.replace(cfg.primitives, straight_slip_ramp=True))
+    veh, sur = lib.vehicle, lib.surface
+    assert tracked_lib.config.primitives.straight_slip_ramp and not lib.config.primitives.straight_slip_ramp
     lim = longitudinal_limits(veh, sur)
     k = StartKey(15.0, 0.0, 0.0, 0.0, float(lim.lam_accel))
     gaps = {}
-    for name, c in (("constant", cfg), ("ramp", on)):
-        lib = PrimitiveLibrary(manifold, veh, sur, c)
-        b = lib.batch(k)
+    for name, lb in (("constant", lib), ("ramp", tracked_lib)):
+        b = lb.batch(k)
         st = np.flatnonzero(b.family == Family.STRAIGHT)
         i = int(st[np.argmin(b.v_mps[st])])                    # the hardest braking straight child
-        fs = lib.fine(k, i)
-        t = np.arange(lib.M + 1) * lib.dt
+        fs = lb.fine(k, i)
+        t = np.arange(lb.M + 1) * lb.dt
         x0 = np.array([0.0, 0.0, 0.0, k.v_mps, 0.0, 0.0])
         sim = simulate(veh, sur, x0, t, np.column_stack([fs.delta_rad, fs.lam]))
         gaps[name] = float(np.max(np.abs(sim.states[:, S.V] - fs.v_mps)))
         if name == "ramp":
             # The slip leaves the traction peak at the rate limit, and the end lies on the speed lattice.
-            assert np.max(np.abs(np.diff(fs.lam))) <= c.primitives.lam_rate_max_ps * lib.dt + 1e-12
+            assert np.max(np.abs(np.diff(fs.lam))) <= lb.config.primitives.lam_rate_max_ps * lb.dt + 1e-12
             assert fs.lam[0] == pytest.approx(k.lam) and fs.lam[-1] < 0.0
-            q = c.primitives.lattice_v_mps
+            q = lb.config.primitives.lattice_v_mps
             assert b.v_mps[i] / q == pytest.approx(round(b.v_mps[i] / q), abs=1e-9)
             # Full braking comes only after the slip has come down: less speed lost than the limit allows.
-            assert 15.0 - b.v_mps[i] < lim.brake_max_mps2 * lib.Ts
+            assert 15.0 - b.v_mps[i] < lim.brake_max_mps2 * lb.Ts
     assert gaps["ramp"] < 0.02
     assert gaps["constant"] > 0.3
+
+
+def test_a_start_just_above_top_speed_has_children_for_a_tracked_car(lib, tracked_lib):
+    """A measured car 0.02 m/s above the 30 m/s top speed, turning a little
+    (BrandsHatch under ``lagged``): no child stays at or below the top
+    speed, so the plain library has none; the tracked car's transients may
+    go ``closed_loop.speed_margin_mps`` (0.5 m/s) above it."""
+    k = StartKey(lib.vehicle.v_max_mps + 0.02, -0.10, 0.13, -0.08, -0.01)
+    assert len(lib.batch(k)) == 0
+    b = tracked_lib.batch(k)
+    margin = tracked_lib.config.primitives.transient_speed_margin_mps
+    assert margin == 0.5 and np.count_nonzero(b.family == Family.TRANSIENT) > 10
+    assert np.all(b.v_mps <= lib.vehicle.v_max_mps + margin + 1e-9)

@@ -248,6 +248,8 @@ def test_plans_for_a_plant_keep_its_rate_limit_share_and_the_extra_margin(manifo
     assert lagged.primitives.straight_slip_ramp and not cfg.primitives.straight_slip_ramp
     assert lagged.primitives.esm_r_offsets_radps == lagged.primitives.esm_beta_offsets_rad == (0.0,)
     assert lagged.primitives.esm_speed_offsets_mps == (0.0,) and len(cfg.primitives.esm_r_offsets_radps) > 1
+    assert lagged.primitives.transient_speed_margin_mps == cfg.closed_loop.speed_margin_mps == 0.5
+    assert cfg.primitives.transient_speed_margin_mps == 0.0
     free = plant_limited_config(cfg, load_plant("ideal"))             # no rate limit: only the beta bound
     assert free.primitives.delta_rate_max_radps == cfg.primitives.delta_rate_max_radps
     veh, sur = load_vehicle(), load_surface()
