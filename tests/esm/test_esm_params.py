@@ -66,3 +66,16 @@ def test_not_a_mapping(tmp_path):
     p.write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError, match="top level must be a mapping"):
         load_vehicle(p)
+
+
+def test_a_key_given_twice_is_an_error_naming_both_lines(tmp_path):
+    """PyYAML alone keeps the last of two equal keys; the loader refuses
+    them, in a nested mapping too, naming the key and both lines."""
+    from esm.common.strict_yaml import read_yaml_mapping
+
+    p = tmp_path / "x.yaml"
+    p.write_text("a: 1\nb:\n  c: 2\n  d: 3\n  c: 4\n")
+    with pytest.raises(ConfigError, match=r"x.yaml: key 'c' is given twice \(lines 3 and 5\)"):
+        read_yaml_mapping(p)
+    p.write_text("a: 1\nb:\n  c: 2\n  d: 3\n")
+    assert read_yaml_mapping(p) == {"a": 1, "b": {"c": 2, "d": 3}}
