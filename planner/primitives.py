@@ -14,6 +14,10 @@ Four families (the first three after the paper's section "Node expansion"):
   needs ``|R| >= 10 m`` and masks the strip around ``r = 0``), so the car can
   speed up to ``v_max`` and brake on straights; the rear slip is the one that
   produces the primitive's constant acceleration on the straight (full model).
+  With ``primitives.straight_slip_ramp`` (tracked plans) the slip instead
+  ramps from the start's at its rate limit and the speed follows the
+  straight-line acceleration along that ramp, so the child's inputs
+  reproduce its speed.
 * **bicycle** -- near straight driving (``|beta| < beta_lin``, ``|r| <
   r_lin``): constant ``(delta, lam)`` over the ranges of the ESM's linear
   region, integrated (RK4) with the linear-tyre single-track model
