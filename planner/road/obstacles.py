@@ -497,13 +497,8 @@ def parse_obstacles(where: str, items: Any, road: "Road", lines: Sequence[int] =
     if not isinstance(items, list):
         raise RoadError(f"{where}: field 'obstacles' must be a list of obstacles, got {items!r}")
     out = []
-    for k, item in enumerate(items):
-        line = f", line {lines[k]}" if k < len(lines) else ""
-        head = f"{where}: obstacle {k + 1} of {len(items)}{line}"
-        if not isinstance(item, dict) or len(item) != 1:
-            raise RoadError(f"{head}: each obstacle must be a single 'circle: {{...}}', 'rectangle: {{...}}' "
-                            f"or 'polygon: {{...}}', got {item!r}")
-        (kind, body), = item.items()
+    forms = "'circle: {...}', 'rectangle: {...}' or 'polygon: {...}'"
+    for _, head, _, kind, body in one_key_items(where, "obstacle", items, lines, forms):
         if kind not in _SCHEMAS:
             raise RoadError(f"{head}: unknown obstacle kind {kind!r}; allowed: {', '.join(_SCHEMAS)}")
         try:
@@ -513,6 +508,26 @@ def parse_obstacles(where: str, items: Any, road: "Road", lines: Sequence[int] =
         except ConfigError as exc:
             raise RoadError(str(exc)) from None
     return tuple(out)
+
+
+def one_key_items(where: str, noun: str, items: Sequence[Any], lines: Sequence[int], forms: str):
+    """The items of a YAML list whose every item is a one-key mapping
+    ``{kind: body}`` (segments, obstacles): yields ``(k, head, line, kind,
+    body)``, ``k`` the 0-based index, ``head`` the message prefix naming
+    ``where``, the item's 1-based number and its line (``lines``, if known)
+    and ``line`` that line's suffix (``", line 7"`` or ``""``).
+
+    Raises:
+        RoadError: an item that is not a one-key mapping; the message names
+            it and the allowed ``forms``.
+    """
+    for k, item in enumerate(items):
+        line = f", line {lines[k]}" if k < len(lines) else ""
+        head = f"{where}: {noun} {k + 1} of {len(items)}{line}"
+        if not isinstance(item, dict) or len(item) != 1:
+            raise RoadError(f"{head}: each {noun} must be a single {forms}, got {item!r}")
+        (kind, body), = item.items()
+        yield k, head, line, kind, body
 
 
 def list_item_lines(path: Path, key: str) -> list[int]:

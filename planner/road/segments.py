@@ -25,7 +25,7 @@ from esm.common.errors import ConfigError
 from esm.common.strict_yaml import Field, check_mapping, check_value, read_yaml_mapping
 from planner.errors import RoadError
 from planner.road.frenet import NODE_SPACING_M, OPEN_EXTENSION_M, Road
-from planner.road.obstacles import list_item_lines, parse_obstacles
+from planner.road.obstacles import list_item_lines, one_key_items, parse_obstacles
 
 CLOSURE_TOL_M = 0.01
 """A closed segment track must end within this distance of its start [m] ..."""
@@ -65,33 +65,14 @@ _ARC_SCHEMA = {
 }
 
 
-def _segment_lines(path: Path) -> list[int]:
-    """Line numbers (1-based) of the items of the 'segments' list, if the
-    file can be composed; [] otherwise. For error messages only."""
-    import yaml
-    try:
-        root = yaml.compose(path.read_text())
-        for key, value in root.value:
-            if key.value == "segments" and isinstance(value, yaml.SequenceNode):
-                return [item.start_mark.line + 1 for item in value.value]
-    except Exception:  # noqa: BLE001 - line numbers are a courtesy
-        pass
-    return []
-
-
 def _parse_segments(where: str, segments: Sequence[Any], lines: Sequence[int] = ()) -> list[tuple]:
     """Validate a 'segments' list; return tuples (kind, length_m, kappa_1pm,
     description). Errors name the segment by its 1-based number (and line)."""
     if len(segments) == 0:
         raise RoadError(f"{where}: 'segments' is empty; give at least one straight or arc")
     out = []
-    for k, item in enumerate(segments):
-        line = f", line {lines[k]}" if k < len(lines) else ""
-        tag = f"{where}: segment {k + 1} of {len(segments)}{line}"
-        if not isinstance(item, dict) or len(item) != 1:
-            raise RoadError(f"{tag}: each segment must be a single 'straight: {{length_m: ...}}' "
-                            f"or 'arc: {{radius_m: ..., angle_deg: ..., direction: left|right}}', got {item!r}")
-        (kind, body), = item.items()
+    forms = "'straight: {length_m: ...}' or 'arc: {radius_m: ..., angle_deg: ..., direction: left|right}'"
+    for k, tag, line, kind, body in one_key_items(where, "segment", segments, lines, forms):
         if kind == "straight":
             v = check_mapping(f"{tag} (straight)", body, _STRAIGHT_SCHEMA)
             out.append(("straight", v["length_m"], 0.0, f"segment {k + 1}{line} (straight)"))
@@ -256,7 +237,7 @@ def load_segment_yaml(path: str | Path) -> Road:
         raise RoadError(f"{where}: missing field 'width_m' [m] (or both 'width_left_m' and "
                         f"'width_right_m')")
     road = road_from_segments(v["name"], v["segments"], closed=v["closed"], width_left_m=wl,
-                              width_right_m=wr, where=where, lines=_segment_lines(path), source=where)
+                              width_right_m=wr, where=where, lines=list_item_lines(path, "segments"), source=where)
     if not v["obstacles"]:
         return road
     return road.with_obstacles(parse_obstacles(where, v["obstacles"], road, list_item_lines(path, "obstacles")))
