@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from esm.model import StateIndex
+from nlp_derivatives import assert_nlp_derivatives_match
 from ocp.errors import OcpError
 from ocp.guess import guess_sides, make_guess, obstacle_sides
 from ocp.optimize import solve, trajectory_clearance
@@ -188,18 +189,7 @@ def test_assembled_derivatives_with_obstacles_equal_casadi_autodiff():
     prob = _problem(road, n=6)
     tr = transcribe(prob)
     assert tr.obstacles is not None and tr.obstacle_rows > 0 and {k for _, k in tr.obstacles.pairs} == {0, 1}
-    w, f, g = tr.nlp["x"], tr.nlp["f"], tr.nlp["g"]
-    rng = np.random.default_rng(5)
-    lo, hi = np.maximum(tr.lbx, -2.0), np.minimum(tr.ubx, 2.0)
-    w0 = lo + (hi - lo) * rng.uniform(0.2, 0.8, lo.size)
-    lam = rng.normal(size=g.numel())
-    p = ca.DM(0, 1)
-    jac_ref = ca.Function("j", [w], [ca.jacobian(g, w)])(w0)
-    hess_ref = ca.Function("h", [w], [ca.triu(ca.hessian(0.7 * f + ca.dot(ca.DM(lam), g), w)[0])])(w0)
-    jac = tr.derivatives["jac_g"](w0, p)[1]
-    hess = tr.derivatives["hess_lag"](w0, p, 0.7, lam)
-    assert np.allclose(np.array(ca.densify(jac)), np.array(ca.densify(jac_ref)), rtol=1e-9, atol=1e-9)
-    assert np.allclose(np.array(ca.densify(hess)), np.array(ca.densify(hess_ref)), rtol=1e-8, atol=1e-8)
+    assert_nlp_derivatives_match(tr, seed=5)
     # without obstacles near the mesh, the NLP is the one without obstacles
     far = straight_road(80.0, 8.0)
     far = far.with_obstacles(parse_obstacles("test", [{"circle": {"s_m": 75.0, "d_m": 0.0, "radius_m": 0.3}}], far))

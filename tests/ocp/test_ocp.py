@@ -13,6 +13,7 @@ import pytest
 
 from esm.model import StateIndex
 from esm.simulate import simulate
+from nlp_derivatives import assert_nlp_derivatives_match
 from ocp.errors import OcpError
 from ocp.optimize import check_problem, mesh_study, scenario, solve
 from ocp.mesh import mesh_density, mesh_size
@@ -241,22 +242,7 @@ def test_assembled_derivatives_equal_casadi_autodiff(uturn_problem):
         prob = dataclasses.replace(uturn_problem.with_mesh(6),
                                    options=dataclasses.replace(uturn_problem.options, loads=loads))
         tr = transcribe(prob)
-        w, f, g = tr.nlp["x"], tr.nlp["f"], tr.nlp["g"]
-        rng = np.random.default_rng(3)
-        lo, hi = np.maximum(tr.lbx, -2.0), np.minimum(tr.ubx, 2.0)
-        w0 = lo + (hi - lo) * rng.uniform(0.2, 0.8, lo.size)
-        lam = rng.normal(size=g.numel())
-        p = ca.DM(0, 1)
-        jac_ref = ca.Function("j", [w], [ca.jacobian(g, w)])(w0)
-        grad_ref = ca.Function("gr", [w], [ca.gradient(f, w)])(w0)
-        lag = 0.7 * f + ca.dot(ca.DM(lam), g)
-        hess_ref = ca.Function("h", [w], [ca.triu(ca.hessian(lag, w)[0])])(w0)
-        jac = tr.derivatives["jac_g"](w0, p)[1]
-        grad = tr.derivatives["grad_f"](w0, p)[1]
-        hess = tr.derivatives["hess_lag"](w0, p, 0.7, lam)
-        assert np.allclose(np.array(ca.densify(jac)), np.array(ca.densify(jac_ref)), rtol=1e-9, atol=1e-9)
-        assert np.allclose(np.array(grad), np.array(grad_ref), rtol=1e-9, atol=1e-12)
-        assert np.allclose(np.array(ca.densify(hess)), np.array(ca.densify(hess_ref)), rtol=1e-8, atol=1e-8)
+        assert_nlp_derivatives_match(tr, seed=3)
 
 
 def test_closed_form_loads_give_the_same_optimum(uturn_problem, uturn_solution):
