@@ -95,9 +95,9 @@ def test_distances_agree_with_shapely_at_random_poses():
 # -------------------------------------------------------- the swept test
 
 @dataclasses.dataclass(frozen=True)
-class OneChild:
-    """A one-child batch (the fields the swept test reads): check poses in
-    the start frame, and the child's corner stray and chord [m]."""
+class Batch:
+    """A batch of children (the fields the swept test reads): check poses (C, K) in
+    the start frame, and each child's corner stray and chord (C,) [m]."""
 
     xc_m: np.ndarray
     yc_m: np.ndarray
@@ -106,14 +106,14 @@ class OneChild:
     chord_m: np.ndarray
 
     def __len__(self):
-        return 1
+        return len(self.xc_m)
 
 
 def diagonal_slide(step_m=1.4):
     """The car slides diagonally (a drift) by (step, step) between the start
     and its one check, heading unchanged: chord = step sqrt 2, no stray."""
-    return OneChild(np.array([[step_m]]), np.array([[step_m]]), np.zeros((1, 1)), np.zeros(1),
-                    np.array([step_m * math.sqrt(2.0)]))
+    return Batch(np.array([[step_m]]), np.array([[step_m]]), np.zeros((1, 1)), np.zeros(1),
+                 np.array([step_m * math.sqrt(2.0)]))
 
 
 def test_a_cone_grazed_between_two_check_substeps_is_refused():
@@ -179,18 +179,6 @@ def test_no_accepted_child_touches_an_obstacle_at_any_integration_step(manifold,
     assert accepted > 1000 and refused > 1000
 
 
-@dataclasses.dataclass(frozen=True)
-class Batch:
-    """A batch of children (the fields the swept test reads)."""
-
-    xc_m: np.ndarray
-    yc_m: np.ndarray
-    psic_rad: np.ndarray
-    stray_m: np.ndarray
-    chord_m: np.ndarray
-
-    def __len__(self):
-        return len(self.xc_m)
 
 
 def random_batch(rng, children=300, checks=8):
