@@ -227,15 +227,16 @@ class PrimitiveLibrary:
         acc = dynamics(vehicle, surface, np.full_like(lam, 10.0), z, z, z, lam).v_dot
         acc = np.maximum.accumulate(acc)          # monotone for the inversion
         self._acc_table, self._lam_table = acc, lam
-        #: The straight-line acceleration [m/s^2] over the whole rear-slip box
-        #: (not made monotone: beyond the peak slip it falls), for the speed
-        #: along a slip ramp (``primitives.straight_slip_ramp``).
-        self._box_lam = np.linspace(vehicle.lam_min, vehicle.lam_max, 801)
-        zb = np.zeros_like(self._box_lam)
-        self._box_acc = dynamics(vehicle, surface, np.full_like(zb, 10.0), zb, zb, zb, self._box_lam).v_dot
-        #: Candidate end slips of the straight family's slip ramps (where the
-        #: acceleration rises with the slip, so the end speed does too).
-        self._ramp_lam = np.linspace(self.limits.lam_brake, self.limits.lam_accel, 161)
+        if cfg.primitives.straight_slip_ramp:
+            #: The straight-line acceleration [m/s^2] over the whole rear-slip box
+            #: (not made monotone: beyond the peak slip it falls), for the speed
+            #: along a slip ramp (``primitives.straight_slip_ramp``).
+            self._box_lam = np.linspace(vehicle.lam_min, vehicle.lam_max, 801)
+            zb = np.zeros_like(self._box_lam)
+            self._box_acc = dynamics(vehicle, surface, np.full_like(zb, 10.0), zb, zb, zb, self._box_lam).v_dot
+            #: Candidate end slips of the straight family's slip ramps (where the
+            #: acceleration rises with the slip, so the end speed does too).
+            self._ramp_lam = np.linspace(self.limits.lam_brake, self.limits.lam_accel, 161)
         # Transient family: targets on an even grid over the whole input box.
         p = cfg.primitives
         self.transient: TransientModel | None = None
