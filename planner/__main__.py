@@ -170,6 +170,10 @@ def _run_drive(args: argparse.Namespace) -> int:
         tk = result.tracking
         tracked = (f", plant {plant.name}: lateral error rms {tk.lateral_error_rms_m:.3f} m, max "
                    f"{tk.lateral_error_max_m:.3f} m, beta error rms {tk.beta_error_rms_rad:.3f} rad")
+        if tk.friction is not None:
+            fr = tk.friction
+            tracked += (f", grip estimate D x {fr['D_scale_estimate']:.3f}, planned on D x {fr['D_scale_model']:.2f} "
+                        f"({len(fr['switches'])} switches)")
     print(f"{road.name} ({vehicle.name} on {surface.name}): {result.status}, {t}, on road {result.on_road}, max |beta| "
           f"{result.max_abs_beta_rad:.2f} rad, drift share {100 * result.drift_time_share:.0f} %, "
           f"plan time median {summary['plan_time_ms']['median']:.0f} ms{tracked}; results in {out}")

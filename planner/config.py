@@ -36,10 +36,15 @@ def _is_multiple(a: float, b: float) -> bool:
     return abs(q - round(q)) < 1e-9 * max(1.0, q) and round(q) >= 1
 
 
+#: List fields that may be empty (an empty list switches their feature off).
+EMPTY_LIST_FIELDS = frozenset({"improve_weights"})
+
+
 def _numbers(where: str, key: str, value: list, spec: Field) -> tuple[float, ...]:
     """A YAML list of numbers as a tuple of floats, each within the field's
-    ``[low, high]``; at least one number."""
-    if len(value) == 0:
+    ``[low, high]``; at least one number, unless ``key`` is one of
+    :data:`EMPTY_LIST_FIELDS`."""
+    if len(value) == 0 and key not in EMPTY_LIST_FIELDS:
         raise ConfigError(f"{where}: field '{key}' must list at least one number")
     for v in value:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -189,6 +194,17 @@ class CostsConfig:
 
     heuristic_weight: float = field(float, "", low=1.0, high=10.0,
                                     doc="weight on the heuristic; 1 = plain A*, > 1 greedier")
+    improve_weights: tuple[float, ...] = field(
+        list, "", low=1.0, high=10.0, doc="heuristic weights of the improvement searches that follow a search which found a safe "
+                       "horizon node, one after the other from the same root (empty = none); a search's plan "
+                       "replaces the plan so far when its horizon node costs less")
+    improve_max_batches: int = field(int, "", low=1, high=100000,
+                                     doc="primitive batches (primitive-cache misses) one improvement search may "
+                                         "compute; it stops without a result when it needs more")
+    improve_time_max_s: float = field(float, "s", low=0.0, high=5.0,
+                                      doc="wall-clock backstop (0 = off): an improvement search stops without a "
+                                          "result once the cycle has planned for this long; keeps a cycle within "
+                                          "T_rep on a slow or loaded machine, but makes the laps depend on it")
     augmentations_enabled: bool = field(bool, doc="false = plain search (no augmentation terms, heuristic "
                                                   "weight 1, top-speed bound)")
     heuristic_envelope: bool = field(bool, doc="bound progress by a corner-speed envelope from the ESM "
@@ -303,6 +319,20 @@ class ClosedLoopConfig:
                                       "start's equilibrium (its offsets set to 0): a move between equilibria ramps "
                                       "the states linearly while the inputs ramp, which the model does not "
                                       "reproduce, so the controller must make up the difference")
+    improve_searches: bool = field(bool, doc="tracked plans also run the improvement searches "
+                                             "(costs.improve_weights); false = the first search only")
+    friction_adaptation: bool = field(bool, doc="estimate the road's peak friction D from the measurements "
+                                                "(planner.friction) and plan on the surface of the estimate")
+    friction_scale_step: float = field(float, "", positive=True, high=0.5,
+                                       doc="the surfaces planned on have D = nominal D times a multiple of this")
+    friction_switch_threshold: float = field(float, "", positive=True, high=0.5,
+                                             doc="plan on another surface only when the estimate of D / nominal D "
+                                                 "is further than this from the one planned on")
+    friction_std_max: float = field(float, "", positive=True, high=1.0,
+                                    doc="... and the estimate's standard deviation is at most this")
+    friction_forgetting: float = field(float, "", positive=True, high=1.0,
+                                       doc="factor on the older measurements' weight per 0.2 s window of the "
+                                           "estimate (1 = never forget)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -785,8 +785,15 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
     left the road as realised and the drive ended ``no_plan``); and the
     transients allowed ``closed_loop.speed_margin_mps`` above the top speed
     (measured on BrandsHatch: the measured car at 30.02 m/s, just above the
-    30 m/s top speed, had no child at all; 6 of 8 failed cycles)."""
+    30 m/s top speed, had no child at all; 6 of 8 failed cycles); and,
+    without ``closed_loop.improve_searches``, no improvement searches
+    (measured under ``lagged``: with them BrandsHatch left the road at
+    s = 1240 m after 4 failed cycles, where the first search alone
+    finishes)."""
     prim, cl = config.primitives, config.closed_loop
+    if not cl.improve_searches and config.costs.improve_weights:
+        log.info("plans for the plant %s: the first search only (closed_loop.improve_searches false)", plant.name)
+        config = dataclasses.replace(config, costs=dataclasses.replace(config.costs, improve_weights=()))
     limit = cl.steer_rate_share * plant.steer_rate_limit_radps
     changes = {}
     if limit < prim.delta_rate_max_radps:
@@ -809,26 +816,47 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
 
 
 def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: PlannerConfig, plant: Plant,
-                      start: State, threads: int | None = None):
+                      start: State, threads: int | None = None, cache_dir: str | Path | None = None):
     """The planner and the executor that drive ``plant`` from ``start``: for
     a plant perfect for ``vehicle`` on ``surface``, the planner of ``config``
     and None (perfect actuation); for any other, the planner of
     :func:`plant_limited_config`, told its plans are tracked, and a
-    :class:`planner.tracking.TrackingExecutor` starting at ``start``. Shared
-    by :func:`drive_scenario` and the sweep, so both build the same drive.
-    ``threads``: as :class:`planner.search.Planner`."""
+    :class:`planner.tracking.TrackingExecutor` starting at ``start``. With
+    ``closed_loop.friction_adaptation``, the executor estimates the road's
+    peak friction and the planner is a
+    :class:`planner.friction.FrictionAdaptingPlanner`, which plans on the
+    surface of the estimate (its ESMs from ``cache_dir``, see
+    :func:`esm.manifold.load_or_build`). Shared by :func:`drive_scenario`
+    and the sweep, so both build the same drive. ``threads``: as
+    :class:`planner.search.Planner`."""
     from planner.search import Planner
     from planner.tracking import TrackingExecutor
 
     tracked = not plant.is_perfect_for(vehicle, surface)
-    if tracked:
-        config = plant_limited_config(config, plant)
-    planner = Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=tracked)
-    executor = None
-    if tracked:
-        executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
-                                    start.inputs_array(),
-                                    stress_friction_share=config.closed_loop.stress_friction_share)
+    if not tracked:
+        return Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=False), None
+    config = plant_limited_config(config, plant)
+    cl = config.closed_loop
+    friction = None
+    if cl.friction_adaptation:
+        from planner.friction import FrictionEstimator
+
+        friction = FrictionEstimator(vehicle, surface, config.timing.integration_step_s,
+                                     plant.noise_sigma.as_array(), forgetting=cl.friction_forgetting)
+    executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
+                                start.inputs_array(), stress_friction_share=cl.stress_friction_share,
+                                friction=friction)
+    if friction is None:
+        return Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=True), executor
+    from esm.manifold import load_or_build
+    from planner.friction import FrictionAdaptingPlanner
+
+    def make(surf):
+        m = manifold if surf is surface else load_or_build(vehicle, surf, cache_dir=cache_dir)
+        return Planner(m, road, vehicle, surf, config, threads=threads, tracked=True)
+
+    planner = FrictionAdaptingPlanner(make, executor, surface, cl.friction_scale_step,
+                                      cl.friction_switch_threshold, cl.friction_std_max)
     return planner, executor
 
 
@@ -879,6 +907,6 @@ def drive_scenario(track: str, v0_mps: float, laps: int = 1, config_path: str | 
         _check_start_clear(road, vehicle, start_state(road, v0_mps, s_m=float(s0_m)))
     manifold = load_or_build(vehicle, surface, cache_dir=cache_dir)
     start = start_state(road, v0_mps, s_m=float(s0_m))
-    planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start)
+    planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start, cache_dir=cache_dir)
     return drive(planner, start, laps=laps, keep_plans=keep_plans, tree_cycles=tree_cycles, executor=executor,
                  progress=progress)

@@ -131,8 +131,16 @@ class PlanStats:
         primitives_evaluated: children checked against the road.
         wall_time_ms: time of :meth:`Planner.plan` [ms].
         depth: primitives in the returned plan.
-        stop_reason: ``horizon``, ``open_empty`` or ``budget``.
+        stop_reason: ``horizon``, ``open_empty`` or ``budget`` (of the search
+            whose plan is returned; an improvement search may also stop on
+            ``batches`` or ``late``, and then its plan is not returned).
         cache_hits, cache_misses: primitive-cache use during this search.
+        improved: improvement searches (``costs.improve_weights``) whose
+            plan replaced the plan before them.
+        cost_m: the cost ``g`` of the plan's last node [m] (distance lost
+            against top speed plus the augmentation terms).
+
+    The counts add up the first search and its improvement searches.
     """
 
     nodes_expanded: int
@@ -143,6 +151,8 @@ class PlanStats:
     stop_reason: str
     cache_hits: int
     cache_misses: int
+    improved: int = 0
+    cost_m: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -490,9 +500,10 @@ class Planner:
         return terminal_cost_m(self.road, self.envelope_bound, s_m, psi_rad, v_mps, beta_rad, r_radps,
                                self.active_terminal)
 
-    def _child_costs(self, nid: int, nodes: NodeStore, children: Children,
-                     use_terminal: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Cost-to-come ``g`` and priority ``f`` [m] of the children of node ``nid``."""
+    def _child_costs(self, nid: int, nodes: NodeStore, children: Children, use_terminal: bool,
+                     weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cost-to-come ``g``, priority ``f`` (with the heuristic times
+        ``weight``) and heuristic ``h`` [m] of the children of node ``nid``."""
         costs, terminal, k_hor = self.active_costs, self.active_terminal, self.config.timing.horizon_primitives
         key, s0, depth = nodes.start[nid], nodes.pose[nid][3], nodes.depth[nid] + 1
         ch = children
@@ -507,10 +518,11 @@ class Planner:
         if use_terminal and depth == k_hor:
             step = step + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)
         g = nodes.g[nid] + step
-        f = g + costs.heuristic_weight * self.heuristic_m(ch.s_m, ch.v_mps, depth)
+        h = self.heuristic_m(ch.s_m, ch.v_mps, depth)
+        f = g + weight * h
         if use_terminal and terminal.terminal_every_depth and depth < k_hor:
             f = f + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)
-        return g, f
+        return g, f, h
 
     # ----------------------------------------------------------- children
 
@@ -703,10 +715,27 @@ class Planner:
         s_root = self._root_progress(state, s_ref_m)
         nodes = NodeStore((state.x_m, state.y_m, state.psi_rad, s_root),
                           StartKey(state.v_mps, state.beta_rad, state.r_radps, state.delta_rad, state.lam))
+        costs = self.active_costs
+        h_root = float(self.heuristic_m(s_root, state.v_mps, 0))
         run = _Search(nodes, keep_tree)
-        h_root = self.active_costs.heuristic_weight * self.heuristic_m(s_root, state.v_mps, 0)
-        run.open.push(-1, float(h_root), 0.0, 0)
-        self._search(run, s_root, state.psi_rad)
+        run.open.push(-1, costs.heuristic_weight * h_root, 0.0, 0)
+        self._search(run, s_root, state.psi_rad, costs.heuristic_weight)
+        counts = [run.expanded, run.generated, run.evaluated]
+        improved = 0
+        for weight in costs.improve_weights:
+            if run.goal_id is None:
+                break
+            g_best = nodes.g[run.goal_id]
+            nodes_w = NodeStore(nodes.pose[0], nodes.start[0])
+            run_w = _Search(nodes_w, keep_tree)
+            run_w.open.push(-1, weight * h_root, 0.0, 0)
+            self._search(run_w, s_root, state.psi_rad, weight, bound_g=g_best,
+                         max_batches=costs.improve_max_batches,
+                         deadline=t_start + costs.improve_time_max_s if costs.improve_time_max_s > 0 else math.inf)
+            counts = [c + n for c, n in zip(counts, (run_w.expanded, run_w.generated, run_w.evaluated))]
+            if run_w.goal_id is not None and nodes_w.g[run_w.goal_id] < g_best:
+                run, nodes = run_w, nodes_w
+                improved += 1
         chain = nodes.path_to(run.chosen)
         plan = self._assemble(state, t0_s, s_root, chain, nodes)
         if self.active_terminal.failsafe_enabled and run.goal_id is None and chain:
@@ -720,8 +749,9 @@ class Planner:
             else:
                 plan = self._refined(plan)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
-        stats = PlanStats(run.expanded, run.generated, run.evaluated, 1e3 * (time.perf_counter() - t_start),
-                          len(chain), run.stop, lib.cache_hits - hits0, lib.cache_misses - miss0)
+        stats = PlanStats(*counts, 1e3 * (time.perf_counter() - t_start), len(chain), run.stop,
+                          lib.cache_hits - hits0, lib.cache_misses - miss0, improved,
+                          float(nodes.g[run.chosen]))
         log.debug("plan: depth %d, %s, %d expanded, %d evaluated, %d dead-end goals, %.1f ms", len(chain),
                   run.stop, run.expanded, run.evaluated, run.dead_ends, stats.wall_time_ms)
         return dataclasses.replace(plan, tree=tree, stats=stats)
@@ -769,16 +799,32 @@ class Planner:
             return float(self.road.unwrap_progress(float(s[0]), s_ref_m))
         return float(self.road.wrap_s(float(s[0])))
 
-    def _search(self, run: _Search, s_root: float, psi_root: float) -> None:
+    def _search(self, run: _Search, s_root: float, psi_root: float, weight: float,
+                bound_g: float = math.inf, max_batches: int | None = None, deadline: float = math.inf) -> None:
         """The A* loop: close the cheapest open node, expand it, until a
-        horizon node is selected, OPEN is empty or the budget is spent."""
+        horizon node is selected, OPEN is empty or the budget is spent.
+
+        ``weight``: the heuristic's weight in the priority. ``bound_g`` [m]:
+        the cost of a horizon node already found; a child whose cost plus
+        heuristic (unweighted) is not below it cannot lead to a cheaper one
+        and is dropped. ``max_batches``: stop (``batches``) once the search
+        has computed this many primitive batches (cache misses).
+        ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s]."""
         k_hor, budget = self.config.timing.horizon_primitives, self.config.timing.max_expansions
         prune_env = self.envelope_bound if self.active_costs.prune_overspeed else None
         use_terminal = terminal_terms_on(self.active_terminal)
         nodes = run.nodes
+        lib = self.library
+        miss_limit = math.inf if max_batches is None else lib.cache_misses + max_batches
         while len(run.open):
             if run.expanded >= budget:
                 run.stop = "budget"
+                break
+            if lib.cache_misses >= miss_limit:
+                run.stop = "batches"
+                break
+            if deadline < math.inf and time.perf_counter() >= deadline:
+                run.stop = "late"
                 break
             cell, nid, _ = run.open.pop()
             if cell in run.closed:
@@ -800,11 +846,13 @@ class Planner:
             run.expanded += 1
             if run.keep_tree:
                 run.closed_ids.append(nid)
-            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root)
+            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root, weight, bound_g)
 
     def _expand(self, run: _Search, nid: int, prune_env: EnvelopeBound | None, use_terminal: bool,
-                s_root: float, psi_root: float) -> None:
-        """Generate the children of node ``nid``, cost them and record them."""
+                s_root: float, psi_root: float, weight: float, bound_g: float = math.inf) -> None:
+        """Generate the children of node ``nid``, cost them (``weight``: the
+        heuristic's) and record those whose cost plus heuristic is below
+        ``bound_g``."""
         nodes = run.nodes
         root = nodes.depth[nid] == 0
         n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
@@ -814,7 +862,13 @@ class Planner:
         run.evaluated += n_tried
         if children is None:
             return
-        g, f = self._child_costs(nid, nodes, children, use_terminal)
+        g, f, h = self._child_costs(nid, nodes, children, use_terminal, weight)
+        if math.isfinite(bound_g):
+            keep = g + h < bound_g
+            if not np.any(keep):
+                return
+            if not np.all(keep):
+                children, g, f = children.subset(keep), g[keep], f[keep]
         cells = self._cell_keys(children, nodes.depth[nid] + 1, s_root, psi_root)
         if run.keep_tree:
             run.record_edges(nodes.pose[nid], children)

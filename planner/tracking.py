@@ -376,12 +376,20 @@ class TrackingExecutor:
             nominal car with the tyres' peak friction D this share [-] lower
             and higher (0, the default: only on the nominal car; the drive
             takes ``closed_loop.stress_friction_share``).
+        friction: a :class:`planner.friction.FrictionEstimator` fed with
+            every control step's measured state and applied inputs (the
+            steering angle and rear slip sensors), or None (the default).
+
+    The "nominal car" above is the controller's model. It starts as
+    ``vehicle`` on ``surface``; :meth:`set_model_surface` changes its
+    surface (the planner then plans on that surface too).
     """
 
     def __init__(self, plant: Plant, vehicle: Vehicle, surface: Surface, step_s: float,
                  start_states: np.ndarray, start_inputs: np.ndarray,
                  weights: TrackingWeights = TrackingWeights(), prediction: str = "closed_loop",
-                 estimator: EstimatorNoise | None = EstimatorNoise(), stress_friction_share: float = 0.0):
+                 estimator: EstimatorNoise | None = EstimatorNoise(), stress_friction_share: float = 0.0,
+                 friction=None):
         if prediction not in PREDICTIONS:
             raise PlannerError(f"tracking: prediction is {prediction!r}; allowed: {', '.join(PREDICTIONS)}")
         if not 0.0 <= stress_friction_share < 1.0:
@@ -389,15 +397,13 @@ class TrackingExecutor:
         #: Relative changes of the peak friction D of the cars a plan is also
         #: realised on (:meth:`realise`): ``(-share, +share)``, or none.
         self.stress_friction = ((-stress_friction_share, stress_friction_share) if stress_friction_share > 0 else ())
-        self._stress_steps = tuple(
-            plant_step_function(vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), float(step_s),
-                                MODEL_SUBSTEPS) for f in self.stress_friction)
         self.prediction = prediction
         self.plant = plant
         self.step_s = float(step_s)
-        self.controller = TrackingController(vehicle, surface, plant, step_s, weights)
+        self.vehicle, self.weights = vehicle, weights
+        self.model_switches: list = []
         self.sim = PlantSimulator(plant, self.step_s, start_states, start_inputs)
-        self._nominal_step = plant_step_function(vehicle, surface, self.step_s, MODEL_SUBSTEPS)
+        self.set_model_surface(surface)
         self._model_t = 0.5 * (self.step_s / MODEL_SUBSTEPS) * np.arange(2 * MODEL_SUBSTEPS + 1)
         # the controller's memory: its estimate of the applied inputs, its commands in the dead time
         self.a_est = np.asarray(start_inputs, dtype=float).copy()
@@ -415,6 +421,24 @@ class TrackingExecutor:
         self._carry_ms = 0.0                      # controller time spent since the last control step [ms]
         self.commands = np.zeros((0, N_INPUTS))   # commands at the last segment's samples
         self.log = _ExecLog()
+        self.friction = friction
+        if friction is not None:
+            friction.push(self.measured, self.sim.a)
+
+    def set_model_surface(self, surface: Surface, switch=None) -> None:
+        """Make ``surface`` the controller's model surface: its LQR designs
+        (from the next :meth:`commit` on; the committed reference's gains
+        stay), its state estimate's prediction, :meth:`predict` and
+        :meth:`realise` (the stressed cars scale this surface's D).
+        ``switch``: the record of the change (kept in :meth:`friction_summary`)."""
+        if switch is not None:
+            self.model_switches.append(switch)
+        self.surface = surface
+        self.controller = TrackingController(self.vehicle, surface, self.plant, self.step_s, self.weights)
+        self._nominal_step = plant_step_function(self.vehicle, surface, self.step_s, MODEL_SUBSTEPS)
+        self._stress_steps = tuple(
+            plant_step_function(self.vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
+                                MODEL_SUBSTEPS) for f in self.stress_friction)
 
     # --------------------------------------------------------------- helpers
     def _index(self, t: float) -> int:
@@ -492,6 +516,8 @@ class TrackingExecutor:
             self._follow_actuators()
             self.measured = self.sim.measure()
             cs[i] = self._control(self._index(t))
+            if self.friction is not None:
+                self.friction.push(self.measured, self.sim.a, self.x_hat)
             us[i] = self.sim.applied()
         self.commands = cs
         return xs, us
@@ -571,10 +597,29 @@ class TrackingExecutor:
             stressed.append(np.vstack([x[None, :], xv]))
         return Realisation(np.vstack([x[None, :], xs]), np.vstack([a[None, :], us]), tuple(stressed))
 
+    def friction_summary(self) -> dict | None:
+        """The friction estimate (None without an estimator): ``D_scale_estimate``
+        and ``D_scale_std`` (D over the nominal D, and its standard
+        deviation; None while unknown), ``windows`` fitted and
+        ``fit_ms_median``, the median wall time of a window's fit [ms] (it
+        runs after the step's command is issued, outside the control
+        step's time), ``D_scale_model`` (the controller's
+        model surface's D over the nominal) and ``switches``, each model
+        change (:class:`planner.friction.FrictionSwitch` as a dict)."""
+        if self.friction is None:
+            return None
+        est = self.friction.estimate()
+        return {"D_scale_estimate": est.scale, "D_scale_std": est.std if math.isfinite(est.std) else None,
+                "windows": est.windows,
+                "fit_ms_median": float(np.median(self.friction.fit_ms)) if self.friction.fit_ms else 0.0,
+                "D_scale_model": self.surface.D / self.friction.nominal_D,
+                "switches": [dataclasses.asdict(w) for w in self.model_switches]}
+
     def stats(self) -> dict[str, float]:
-        """Saturation share and timing of the control steps and of the Riccati designs."""
+        """Saturation share and timing of the control steps and of the
+        Riccati designs, and the friction estimate (:meth:`friction_summary`)."""
         ms, ric = np.asarray(self.log.step_ms), np.asarray(self.log.riccati_ms)
-        return {"saturation_share": float(np.mean(self.log.saturated)) if self.log.saturated else 0.0,
+        return {"friction": self.friction_summary(),"saturation_share": float(np.mean(self.log.saturated)) if self.log.saturated else 0.0,
                 "control_step_ms_p50": float(np.percentile(ms, 50)) if len(ms) else 0.0,
                 "control_step_ms_p99": float(np.percentile(ms, 99)) if len(ms) else 0.0,
                 "riccati_ms_median": float(np.median(ric)) if len(ric) else 0.0,
@@ -613,6 +658,8 @@ class TrackingReport:
         saturation_share: share of control steps whose command hit the input box.
         control_step_ms_p50, control_step_ms_p99: wall time of a control step [ms].
         riccati_ms_median, riccati_ms_max: wall time of one LQR design (per committed plan) [ms].
+        friction: the friction estimate's summary
+            (:meth:`TrackingExecutor.friction_summary`), or None.
     """
 
     t_s: np.ndarray
@@ -629,13 +676,17 @@ class TrackingReport:
     control_step_ms_p99: float
     riccati_ms_median: float
     riccati_ms_max: float
+    friction: dict | None = None
 
     def summary(self) -> dict[str, float]:
-        """The figures (for summary.json)."""
+        """The figures (for summary.json); ``friction`` only with a friction estimate."""
         keys = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad", "beta_error_rms_rad",
                 "saturation_share", "control_step_ms_p50", "control_step_ms_p99", "riccati_ms_median",
                 "riccati_ms_max")
-        return {k: getattr(self, k) for k in keys}
+        out = {k: getattr(self, k) for k in keys}
+        if self.friction is not None:
+            out["friction"] = self.friction
+        return out
 
 
 def tracking_report(t_s: np.ndarray, s_m: np.ndarray, states: np.ndarray, ref_states: np.ndarray,
@@ -654,4 +705,5 @@ def tracking_report(t_s: np.ndarray, s_m: np.ndarray, states: np.ndarray, ref_st
                           saturation_share=stats["saturation_share"],
                           control_step_ms_p50=stats["control_step_ms_p50"],
                           control_step_ms_p99=stats["control_step_ms_p99"],
-                          riccati_ms_median=stats["riccati_ms_median"], riccati_ms_max=stats["riccati_ms_max"])
+                          riccati_ms_median=stats["riccati_ms_median"], riccati_ms_max=stats["riccati_ms_max"],
+                          friction=stats.get("friction"))

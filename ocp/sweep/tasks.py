@@ -427,12 +427,18 @@ TRACKING_COLUMNS = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error
 
 
 def _tracking_columns(res: Any) -> dict[str, Any]:
-    """The :data:`TRACKING_COLUMNS` and ``unrealised_plans`` of a drive (none
-    with perfect actuation: the cells stay empty)."""
+    """The :data:`TRACKING_COLUMNS` and ``unrealised_plans`` of a drive, and
+    with a friction estimate ``D_scale_estimate`` and ``D_scale_planned``
+    (none with perfect actuation: the cells stay empty)."""
     if res.tracking is None:
         return {}
     summary = res.tracking.summary()
-    return {k: float(summary[k]) for k in TRACKING_COLUMNS} | {"unrealised_plans": int(res.unrealised_plans)}
+    out = {k: float(summary[k]) for k in TRACKING_COLUMNS} | {"unrealised_plans": int(res.unrealised_plans)}
+    friction = res.tracking.friction
+    if friction is not None:
+        out |= {"D_scale_estimate": float(friction["D_scale_estimate"]),
+                "D_scale_planned": float(friction["D_scale_model"])}
+    return out
 
 
 def end_station(road: Any, vehicle: Any, res: Any) -> float | None:

@@ -73,7 +73,7 @@ def test_a_sweep_row_names_its_obstacle_file_and_resumes_by_it(files, manifold, 
         with open(out / "results.csv", newline="") as fh:
             reader = csv.DictReader(fh)
             header, rows = tuple(reader.fieldnames), list(reader)
-        assert header == ALL_COLUMNS and header[-1] == "obstacles"
+        assert header == ALL_COLUMNS and "obstacles" in header
         (row,) = rows
         assert row["obstacles"] == "cone" and row["status"] == "finished"
         res = drive_scenario(str(track), 12.0, cache_dir=cache, obstacles=str(cone))   # the row is that drive

@@ -199,3 +199,55 @@ def test_lateral_prune_holds_the_friction_limit(setup):
     ok = planner.laterally_viable(np.full(4, 100.0), np.full(4, d), np.arcsin(u / v), np.full(4, v))
     assert ok.tolist() == [True, False, True, True]
     assert 3.2 ** 2 > 2.0 * 1.0 * steady                          # the steady bound would drop the first
+
+
+@pytest.fixture(scope="module")
+def first_search_planner(setup):
+    """The U-turn planner without improvement searches."""
+    veh, sur, m, cfg = setup
+    return Planner(m, load_road("uturn"), veh, sur, cfg.replace(costs={"improve_weights": ()}))
+
+
+@pytest.fixture(scope="module")
+def improving_planner(setup):
+    """The U-turn planner with one improvement search at weight 1.2 and
+    120 batches, without the wall-clock backstop (so the answers do not
+    depend on the machine)."""
+    veh, sur, m, cfg = setup
+    cfg = cfg.replace(costs={"improve_weights": (1.2,), "improve_max_batches": 120, "improve_time_max_s": 0.0})
+    return Planner(m, load_road("uturn"), veh, sur, cfg)
+
+
+@pytest.mark.parametrize("s0, v0, improves", [(0.0, 12.0, True), (30.0, 10.0, False)])
+def test_improvement_search_never_returns_a_costlier_plan(first_search_planner, improving_planner, s0, v0,
+                                                          improves):
+    """From the same root, the plan after the improvement search costs less
+    than the first search's where it improved (the first root: 130.8 against
+    133.5 m lost), and is the first search's, bit for bit, where it did not.
+    Either way it stays on the road and has a recovery at its end."""
+    road, veh = first_search_planner.road, first_search_planner.vehicle
+    st = start_state(road, v0, s_m=s0)
+    first, best = first_search_planner.plan(st), improving_planner.plan(st)
+    assert first.stats.improved == 0
+    assert best.stats.improved == int(improves)
+    if improves:
+        assert best.stats.cost_m < first.stats.cost_m - 1.0
+    else:
+        assert np.array_equal(best.states, first.states) and best.stats.cost_m == first.stats.cost_m
+    assert best.tail_safe and best.depth == improving_planner.config.timing.horizon_primitives
+    on = road.footprint_on_road(best.state(S.X), best.state(S.Y), best.state(S.PSI), veh.length_m, veh.width_m,
+                                s_hint=best.s_m)
+    assert np.all(on)
+    assert best.stats.nodes_expanded > first.stats.nodes_expanded      # the counts add both searches
+
+
+def test_improvement_search_past_its_backstop_keeps_the_first_plan(setup, first_search_planner):
+    """With a backstop already spent when the improvement would start, the
+    plan is the first search's."""
+    veh, sur, m, cfg = setup
+    late = Planner(m, first_search_planner.road, veh, sur,
+                   cfg.replace(costs={"improve_weights": (1.2,), "improve_time_max_s": 1e-6}))
+    st = start_state(first_search_planner.road, 12.0)
+    a, b = first_search_planner.plan(st), late.plan(st)
+    assert b.stats.improved == 0
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
