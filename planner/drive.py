@@ -113,9 +113,10 @@ class ClosedLoopExecutor(Executor, Protocol):
         the nominal model along the committed reference, whose inputs
         ``inputs`` (n, 2) are over those steps."""
 
-    def stats(self) -> dict[str, float]:
+    def stats(self) -> dict:
         """``saturation_share``, ``control_step_ms_p50``, ``control_step_ms_p99``,
-        ``riccati_ms_median``, ``riccati_ms_max``."""
+        ``riccati_ms_median``, ``riccati_ms_max`` (floats) and optionally
+        ``friction`` (a grip estimate's summary, or None)."""
 
 
 def is_closed_loop(executor: Executor) -> bool:

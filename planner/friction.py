@@ -255,7 +255,8 @@ class FrictionAdaptingPlanner:
     Args:
         make_planner: builds the planner for a surface (its ESM included).
         executor: the closed loop's executor: it has a ``friction``
-            (:class:`FrictionEstimator`) and ``set_model_surface(surface)``.
+            (:class:`FrictionEstimator`), ``set_model_surface(surface, switch)``
+            and ``model_switches``, where each switch is recorded.
         surface: the nominal surface (scale 1).
         scale_step: the planning surfaces' D scales are multiples of this [-].
         switch_threshold: plan on a new scale only when the estimate is
@@ -272,7 +273,11 @@ class FrictionAdaptingPlanner:
         self.scale = 1.0
         self._planners = {1.0: make_planner(surface)}
         self.current = self._planners[1.0]
-        self.switches: list[FrictionSwitch] = []
+
+    @property
+    def switches(self) -> list[FrictionSwitch]:
+        """The surface switches so far (the executor's record of them)."""
+        return self.executor.model_switches
 
     @property
     def road(self):
@@ -307,7 +312,6 @@ class FrictionAdaptingPlanner:
             build_s = time.perf_counter() - t0
             switch = FrictionSwitch(float(t0_s), scale, est.scale, est.std, build_s if built else 0.0)
             self.executor.set_model_surface(surface, switch)
-            self.switches.append(switch)
             log.info("t = %.2f s: grip estimate D x %.3f (std %.3f); planning on D x %.2f (%s in %.1f s)",
                      t0_s, est.scale, est.std, scale, "built" if built else "reused", build_s)
             self.scale, self.current = scale, self._planners[scale]

@@ -615,11 +615,13 @@ class TrackingExecutor:
                 "D_scale_model": self.surface.D / self.friction.nominal_D,
                 "switches": [dataclasses.asdict(w) for w in self.model_switches]}
 
-    def stats(self) -> dict[str, float]:
+    def stats(self) -> dict:
         """Saturation share and timing of the control steps and of the
-        Riccati designs, and the friction estimate (:meth:`friction_summary`)."""
+        Riccati designs (floats), and the friction estimate
+        (``friction``: :meth:`friction_summary`)."""
         ms, ric = np.asarray(self.log.step_ms), np.asarray(self.log.riccati_ms)
-        return {"friction": self.friction_summary(),"saturation_share": float(np.mean(self.log.saturated)) if self.log.saturated else 0.0,
+        return {"friction": self.friction_summary(),
+                "saturation_share": float(np.mean(self.log.saturated)) if self.log.saturated else 0.0,
                 "control_step_ms_p50": float(np.percentile(ms, 50)) if len(ms) else 0.0,
                 "control_step_ms_p99": float(np.percentile(ms, 99)) if len(ms) else 0.0,
                 "riccati_ms_median": float(np.median(ric)) if len(ric) else 0.0,

@@ -78,12 +78,14 @@ class _Executor:
         self.friction = self
         self.est = FrictionEstimate(1.0, math.inf, 0)
         self.surfaces = []
+        self.model_switches = []
 
     def estimate(self):
         return self.est
 
     def set_model_surface(self, surface, switch=None):
         self.surfaces.append((surface, switch))
+        self.model_switches.append(switch)
 
 
 class _Planner:
