@@ -13,14 +13,20 @@ m) along the road. Two placements:
   it (built directly, not through the loader, which refuses obstacles
   wholly off the road). They are within reach of the primitives whenever the
   car is near that edge, so the test runs in full (broad phase,
-  bounding-circle filter, exact distances), but they never refuse a child:
-  the plans are the same as without them, bit for bit, and the difference in
-  planning time is the test's own cost;
+  bounding-circle filter, exact distances), and they refuse almost no child
+  (a handful, since the improvement searches explore nearer the edges): the
+  laps are the same as without them, and the difference in planning time is
+  the test's own cost;
 * ``road``: centres 3.5 m from the centreline, on the road. They take the
   outer part of the road away from the racing line, so the search also has
   more to do (more expansions), on top of the test's cost.
 
-The acceptance is at most +20 % for 10 obstacles.
+The acceptance is at most +20 % for 10 obstacles. Besides the wall-clock
+planning time, the bench prints each drive's CPU time (``time.process_time``,
+both threads; a shared machine's stolen time does not count) and the
+primitive batches the searches computed (deterministic), since on a busy
+virtual machine the same drive's wall time moves by up to 20-40 % from run
+to run.
 
 The test runs in C, as in the search (``compiled``); ``--numpy-check`` runs
 its numpy path instead, as without a C compiler (the same answers, so the
@@ -107,7 +113,8 @@ def main() -> None:
     cases = [(0, "")] + [(n, p) for p in args.placements for n in args.counts if n > 0]
     roads = {(n, p): base.with_obstacles(strewn(base, n, p)) if n else base for n, p in cases}
     v0 = 13.0 if base.closed else 12.0
-    stats = {c: {"median": [], "total": [], "lap": [], "clear": [], "failed": [], "expanded": [], "share": []}
+    stats = {c: {"median": [], "total": [], "lap": [], "clear": [], "failed": [], "expanded": [], "share": [],
+                 "cpu": [], "batches": []}
              for c in cases}
     for run in range(args.runs):
         for case in cases:
@@ -119,9 +126,9 @@ def main() -> None:
                     planner.obstacle_check = SweptCheck(road.obstacles, veh.length_m, veh.width_m,
                                                         cfg.road.road_margin_m)
                 timed = planner.obstacle_check = TimedCheck(planner.obstacle_check)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = drive(planner, start_state(road, v0), keep_plans=True)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             st = stats[case]
             total = float(np.sum(res.plan_time_ms)) / 1e3
             st["median"].append(float(np.median(res.plan_time_ms)))
@@ -131,12 +138,16 @@ def main() -> None:
             st["failed"].append(res.failed_plans)
             st["expanded"].append(sum(p.stats.nodes_expanded for p in res.plans))
             st["share"].append(timed.seconds / total if timed is not None else 0.0)
+            st["cpu"].append(cpu)
+            st["batches"].append(sum(p.stats.cache_misses for p in res.plans))
             print(f"run {run + 1}, {case[0]:3d} obstacles {case[1] or '-':6s}: {res.status}, lap "
                   f"{st['lap'][-1]:.2f} s, {res.replans} cycles ({res.failed_plans} failed), "
                   f"{st['expanded'][-1]} expanded, plan time median {st['median'][-1]:.1f} ms, per lap "
                   f"{total:.2f} s ({100 * st['share'][-1]:.1f} % in the obstacle test), smallest clearance "
-                  f"{res.obstacle_clearance_m:.2f} m, drive wall {wall:.1f} s", flush=True)
+                  f"{res.obstacle_clearance_m:.2f} m, drive wall {wall:.1f} s, CPU {cpu:.1f} s, "
+                  f"{st['batches'][-1]} batches", flush=True)
     med0, tot0 = np.median(stats[(0, "")]["median"]), np.median(stats[(0, "")]["total"])
+    cpu0, bat0 = np.median(stats[(0, "")]["cpu"]), np.median(stats[(0, "")]["batches"])
     how = "numpy" if args.numpy_check else "C"
     print(f"\n{base.name}, obstacle test in {how}, medians of {args.runs} runs (ratios to no obstacles):")
     for case in cases:
@@ -146,7 +157,9 @@ def main() -> None:
         if case[0] == 10:
             note = f"  [<= {ACCEPT_RATIO_10:.2f}: {'met' if med / med0 <= ACCEPT_RATIO_10 else 'NOT met'}]"
         print(f"  {case[0]:3d} obstacles {case[1] or '-':6s}: plan time median {med:6.1f} ms ({med / med0:.2f} x), "
-              f"per lap {tot:6.2f} s ({tot / tot0:.2f} x), in the test {100 * np.median(st['share']):4.1f} %, "
+              f"per lap {tot:6.2f} s ({tot / tot0:.2f} x), drive CPU {np.median(st['cpu']):6.1f} s "
+              f"({np.median(st['cpu']) / cpu0:.2f} x), batches {int(np.median(st['batches']))} "
+              f"({np.median(st['batches']) / bat0:.2f} x), in the test {100 * np.median(st['share']):4.1f} %, "
               f"{int(np.median(st['expanded']))} expanded, lap {np.median(st['lap']):.2f} s, smallest clearance "
               f"{np.min(st['clear']):.2f} m, failed cycles {int(np.max(st['failed']))}{note}")
 

@@ -220,6 +220,11 @@ class CostsConfig:
     lateral_accel_share: float = field(float, "", positive=True, high=2.0,
                                        doc="share of the tyres' friction limit D g assumed by the lateral "
                                            "viability check (1 = the physical bound)")
+    prune_obstacles: bool = field(bool, doc="drop children that can no longer reach either side of an obstacle "
+                                            "ahead, braking and turning at the friction limit "
+                                            "(planner.road.gates); a road without obstacles is unaffected")
+    obstacle_reach_m: float = field(float, "m", positive=True,
+                                    doc="how far ahead of a child the obstacle test looks")
     prune_overspeed: bool = field(bool, doc="drop children above the braking envelope; needs the envelope")
     w_overspeed_m_per_mps: float = field(float, "m/(m/s)", low=0.0,
                                          doc="cost-to-go per m/s a node is above the braking envelope at its "
@@ -330,6 +335,9 @@ class ClosedLoopConfig:
                                                  "is further than this from the one planned on")
     friction_std_max: float = field(float, "", positive=True, high=1.0,
                                     doc="... and the estimate's standard deviation is at most this")
+    friction_switch_sigmas: float = field(float, "", low=0.0, high=10.0,
+                                          doc="... and further than this many of its standard deviations (0 = "
+                                              "no such rule): a noisy estimate near the threshold stays put")
     friction_forgetting: float = field(float, "", positive=True, high=1.0,
                                        doc="factor on the older measurements' weight per 0.2 s window of the "
                                            "estimate (1 = never forget)")

@@ -37,7 +37,8 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
     if costs.augmentations_enabled:
         return costs, terminal
     plain_costs = dataclasses.replace(
-        costs, heuristic_weight=1.0, improve_weights=(), heuristic_envelope=False, prune_lateral=False, prune_overspeed=False,
+        costs, heuristic_weight=1.0, improve_weights=(), heuristic_envelope=False, prune_lateral=False, prune_obstacles=False,
+        prune_overspeed=False,
         w_overspeed_m_per_mps=0.0, w_dv_m_per_mps2=0.0, w_dbeta_m_per_rad2=0.0, w_dr_m_per_radps2=0.0,
         w_edge_m=0.0, w_siblings_m=0.0)
     plain_terminal = dataclasses.replace(

@@ -857,7 +857,8 @@ def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: P
         return Planner(m, road, vehicle, surf, config, threads=threads, tracked=True)
 
     planner = FrictionAdaptingPlanner(make, executor, surface, cl.friction_scale_step,
-                                      cl.friction_switch_threshold, cl.friction_std_max)
+                                      cl.friction_switch_threshold, cl.friction_std_max,
+                                      switch_sigmas=cl.friction_switch_sigmas)
     return planner, executor
 
 

@@ -262,14 +262,17 @@ class FrictionAdaptingPlanner:
         switch_threshold: plan on a new scale only when the estimate is
             further than this [-] from the current one.
         std_max: ... and its standard deviation is at most this [-].
+        switch_sigmas: ... and it is further than this many standard
+            deviations from the current scale [-] (0: no such rule).
     """
 
     def __init__(self, make_planner: Callable[[Surface], object], executor, surface: Surface,
-                 scale_step: float, switch_threshold: float, std_max: float):
+                 scale_step: float, switch_threshold: float, std_max: float, switch_sigmas: float = 0.0):
         self._make = make_planner
         self.executor = executor
         self.surface = surface
         self.scale_step, self.switch_threshold, self.std_max = float(scale_step), float(switch_threshold), float(std_max)
+        self.switch_sigmas = float(switch_sigmas)
         self.scale = 1.0
         self._planners = {1.0: make_planner(surface)}
         self.current = self._planners[1.0]
@@ -293,9 +296,11 @@ class FrictionAdaptingPlanner:
 
     def target_scale(self, est: FrictionEstimate) -> float:
         """The scale to plan on, given the estimate ``est``: the current one
-        unless ``est`` is confident and far enough, else the multiple of
+        unless ``est`` is confident and far enough (beyond the threshold and
+        beyond ``switch_sigmas`` standard deviations), else the multiple of
         ``scale_step`` nearest to it."""
-        if est.std > self.std_max or abs(est.scale - self.scale) <= self.switch_threshold:
+        gap = abs(est.scale - self.scale)
+        if est.std > self.std_max or gap <= self.switch_threshold or gap <= self.switch_sigmas * est.std:
             return self.scale
         return round(round(est.scale / self.scale_step) * self.scale_step, 6)
 

@@ -61,6 +61,7 @@ from planner.primitives import Family, PrimitiveBatch, PrimitiveLibrary, StartKe
 from planner.raster import RoadRaster
 from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
+from planner.road.gates import ObstacleGates
 from planner.road.obstacles import SweptCheck, footprint_clearance
 from planner.state import State
 
@@ -476,6 +477,11 @@ class Planner:
         #: largest acceleration any motion of the car has (the Magic Formula
         #: peaks at D, and the axle loads add up to m g).
         self.lateral_accel_mps2 = costs.lateral_accel_share * surface.D * vehicle.gravity_mps2
+        #: The obstacles as gates (:class:`planner.road.gates.ObstacleGates`): a child that can reach
+        #: neither side of one ahead is dropped (``costs.prune_obstacles``); None without obstacles.
+        self.obstacle_gates = (ObstacleGates(road, 0.5 * vehicle.width_m, config.road.road_margin_m,
+                                             costs.obstacle_reach_m, surface.D * vehicle.gravity_mps2)
+                               if road.obstacles and self.active_costs.prune_obstacles else None)
         #: The horizon NLP that refines each searched plan (None with ``refine.enabled`` false).
         self.refiner = HorizonRefiner(vehicle, surface, config, compiled=compiled) if config.refine.enabled else None
 
@@ -539,11 +545,14 @@ class Planner:
 
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,
                   prune_env: EnvelopeBound | None, prune_lateral: bool,
-                  extra_m: float = 0.0, ramp_m: float = 0.0) -> tuple[int, Children | None]:
+                  extra_m: float = 0.0, ramp_m: float = 0.0,
+                  prune_gates: bool = False) -> tuple[int, Children | None]:
         """The children of start ``key`` placed at ``pose``: the road check
         (footprint within the search margin at every check sub-step), then the
         prunes of the children that are as good as off the road: heading for
-        an edge faster than they can turn away (``prune_lateral``), or above
+        an edge faster than they can turn away (``prune_lateral``), unable to
+        pass an obstacle ahead on either side (``prune_gates``, with
+        :attr:`obstacle_gates`), or above
         the braking envelope ``prune_env``, so unable to slow down for the
         next corner even braking flat out. Returns the number of children
         tried and the survivors (None if none). ``extra_m``: clearance [m]
@@ -584,6 +593,11 @@ class Planner:
         if prune_lateral:
             keep = self.laterally_viable(children.s_m, children.d_m, children.psi_rad + children.beta_rad,
                                          children.v_mps)
+        if prune_gates and self.obstacle_gates is not None:
+            rel = children.psi_rad + children.beta_rad - self.road.theta(self.road.wrap_s(children.s_m))
+            gates = self.obstacle_gates.passable(children.s_m, children.d_m, children.v_mps * np.sin(rel),
+                                                 children.v_mps * np.cos(rel))
+            keep = gates if keep is None else keep & gates
         if prune_env is not None:
             under = prune_env.overspeed_mps(children.s_m, children.v_mps) <= 0.0
             keep = under if keep is None else keep & under
@@ -858,7 +872,7 @@ class Planner:
         n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
                                            self.active_costs.prune_lateral,
                                            extra_m=0.0 if root else self.tracking_margin_m,
-                                           ramp_m=self.tracking_margin_m if root else 0.0)
+                                           ramp_m=self.tracking_margin_m if root else 0.0, prune_gates=True)
         run.evaluated += n_tried
         if children is None:
             return

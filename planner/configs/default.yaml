@@ -82,6 +82,8 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   envelope_beta_max_rad: 1.0   # [rad] corner speeds of the envelope from equilibria with |beta| up to this
   prune_lateral: true          # drop children that cannot turn away from the nearer edge in time (at the friction limit)
   lateral_accel_share: 1.0     # [-] share of the tyres' friction limit D g for that check (1 = the physical bound)
+  prune_obstacles: true        # drop children that cannot reach either side of an obstacle ahead (friction limit)
+  obstacle_reach_m: 25.0       # [m] how far ahead of a child that test looks
   prune_overspeed: true        # drop children above the braking envelope (needs heuristic_envelope)
   w_overspeed_m_per_mps: 10.0  # [m/(m/s)] per m/s above the braking envelope at the node (0 = off)
   w_dv_m_per_mps2: 0.0         # [m/(m/s)^2] per squared speed change of a primitive (0 = off)
@@ -130,6 +132,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   friction_scale_step: 0.05     # [-] planning surfaces have D = nominal x a multiple of this
   friction_switch_threshold: 0.035  # [-] switch only when the estimate of D / nominal is further than this from the one planned on
   friction_std_max: 0.04        # [-] ... and the estimate's standard deviation is at most this
+  friction_switch_sigmas: 2.0   # [-] ... and the estimate is further than this many standard deviations from it
   friction_forgetting: 0.98     # [-] weight of older measurements per 0.2 s window (1 = never forget)
 
 refine:                        # refinement of each searched plan into a locally optimal one (planner/refine.py)

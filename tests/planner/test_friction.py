@@ -126,6 +126,24 @@ def test_adapting_planner_switches_only_on_a_confident_distant_estimate_and_reus
     assert p.road == "road" and p.vehicle == "car"
 
 
+def test_a_noisy_estimate_near_the_threshold_stays_put_with_the_sigma_rule():
+    """sbmp_circuit under ``lagged`` read 1.039 +/- 0.027 for a while: past
+    the 0.035 threshold, so without the rule it planned on D x 1.05. With
+    ``switch_sigmas`` 2 it needs a gap of 0.054 at that deviation and stays
+    on the nominal surface; a 10 % gap at the same deviation still switches."""
+    sur = load_surface()
+    ex = _Executor()
+    kw = dict(scale_step=0.05, switch_threshold=0.035, std_max=0.04)
+    loose = FrictionAdaptingPlanner(_Planner, ex, sur, **kw)
+    strict = FrictionAdaptingPlanner(_Planner, _Executor(), sur, switch_sigmas=2.0, **kw)
+    for p in (loose, strict):
+        p.executor.est = FrictionEstimate(1.039, 0.027, 20)
+    assert loose.target_scale(loose.executor.est) == pytest.approx(1.05)
+    assert strict.target_scale(strict.executor.est) == 1.0
+    assert strict.target_scale(FrictionEstimate(1.10, 0.027, 30)) == pytest.approx(1.10)
+    assert strict.target_scale(FrictionEstimate(1.06, 0.027, 30)) == pytest.approx(1.05)
+
+
 def test_tracking_executor_feeds_the_estimate_and_switches_its_model():
     """The closed loop holding MODEL.md's steady drift (R = 15 m, beta = -0.4
     rad, the nominal car's equilibrium) on a road with 10 % less grip, noise
