@@ -14,13 +14,18 @@ drive's ``blocked`` reason deal with a wall), nor is one where the obstacle
 lies beside the road (the road's edge is nearer).
 
 A child at station ``s`` with lateral offset ``d``, lateral speed ``u`` and
-speed along the road ``w`` reaches a gate ``Delta = sigma - s`` ahead no
-sooner than ``T``: the time to cover ``Delta`` braking at the friction limit
-``a`` (no time bound if it can stop before). Its offset then lies in ``d + u T
-+/- a T^2 / 2``: lateral acceleration at the full friction limit as well. That
-counts the friction twice, so the test is optimistic: a child that can reach
-neither side of some gate even so is doomed, and the search drops it like a
-collision (:meth:`planner.search.Planner._children`, ``costs.prune_obstacles``).
+speed along the road ``w`` reaches a gate ``Delta = sigma - s`` ahead at some
+time ``t`` no later than ``T``: the time to cover ``Delta`` braking at the
+friction limit ``a`` (no bound at all if it can stop before). With lateral
+acceleration at the full friction limit as well, its offset at ``t`` lies in
+``d + u t +/- a t^2 / 2``, and over all ``t`` in ``[0, T]`` within ``[min(d, d
++ u T - a T^2 / 2), max(d, d + u T + a T^2 / 2)]`` (each bound is convex in
+``t``, so its extreme lies at an end). That counts the friction twice and
+lets the car arrive at any time up to ``T``, so the test is optimistic: a
+child that can reach neither side of some gate even so is doomed, and the
+search drops it like a collision (:meth:`planner.search.Planner._children`,
+``costs.prune_obstacles``). A child already beside a gate's side line is never
+dropped for that gate.
 Without the test the search finds that out only by expanding it, and every
 node after it, until each child meets the obstacle: behind a parked car on
 the exit of a drift that took a thousand expansions and a second and a half
@@ -122,10 +127,12 @@ class ObstacleGates:
         w = np.maximum(np.asarray(along_mps, dtype=float), 0.0)[:, None]
         disc = w * w - 2.0 * a * delta
         with np.errstate(invalid="ignore"):
-            T = (w - np.sqrt(np.maximum(disc, 0.0))) / a        # braking flat out, the earliest arrival
+            T = (w - np.sqrt(np.maximum(disc, 0.0))) / a        # braking flat out: the latest arrival
         timed = near & (disc > 0.0)                              # can it stop first? then no bound
         d = np.asarray(d_m, dtype=float)[:, None]
         mid = d + np.asarray(lateral_mps, dtype=float)[:, None] * T
         spread = 0.5 * a * T * T
-        doomed = timed & (mid + spread < g_l[None, :]) & (mid - spread > g_r[None, :])
+        reach_hi = np.maximum(d, mid + spread)                   # over every arrival time in [0, T]
+        reach_lo = np.minimum(d, mid - spread)
+        doomed = timed & (reach_hi < g_l[None, :]) & (reach_lo > g_r[None, :])
         return ~doomed.any(axis=1)

@@ -117,3 +117,14 @@ def test_an_obstacle_beside_the_road_is_no_gate():
     road = load_road("uturn")
     x, y = (float(c) for c in road.to_cartesian(20.0, 6.5))        # 1.25-1.75 m beyond the left edge
     assert len(gates(road.with_obstacles([Circle(x, y, 0.25)]))) == 0
+
+
+def test_a_child_already_beside_the_side_line_is_never_dropped():
+    """At d = 1.4 (left of the 1.3 m line) and moving right at 8 m/s, braking
+    flat out it would be at 1.4 - 8 * 0.2085 + 0.128 = -0.14 m on arrival; but
+    it may arrive sooner, still on the left, so it is kept. From d = 1.2 at the
+    same speed it can never be left of the line in time, nor right of -1.3:
+    doomed."""
+    g = gates(cone_road())
+    ok = g.passable(np.array([17.0, 17.0]), np.array([1.4, 1.2]), np.array([-8.0, -8.0]), np.full(2, 15.0))
+    assert ok.tolist() == [True, False]
