@@ -338,6 +338,9 @@ class ClosedLoopConfig:
     friction_switch_sigmas: float = field(float, "", low=0.0, high=10.0,
                                           doc="... and further than this many of its standard deviations (0 = "
                                               "no such rule): a noisy estimate near the threshold stays put")
+    friction_plan_sigmas: float = field(float, "", low=0.0, high=5.0,
+                                        doc="plan on the step nearest to the estimate less this many of its "
+                                            "standard deviations (0 = nearest to the estimate)")
     friction_forgetting: float = field(float, "", positive=True, high=1.0,
                                        doc="factor on the older measurements' weight per 0.2 s window of the "
                                            "estimate (1 = never forget)")

@@ -858,7 +858,7 @@ def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: P
 
     planner = FrictionAdaptingPlanner(make, executor, surface, cl.friction_scale_step,
                                       cl.friction_switch_threshold, cl.friction_std_max,
-                                      switch_sigmas=cl.friction_switch_sigmas)
+                                      switch_sigmas=cl.friction_switch_sigmas, plan_sigmas=cl.friction_plan_sigmas)
     return planner, executor
 
 

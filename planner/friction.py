@@ -264,15 +264,20 @@ class FrictionAdaptingPlanner:
         std_max: ... and its standard deviation is at most this [-].
         switch_sigmas: ... and it is further than this many standard
             deviations from the current scale [-] (0: no such rule).
+        plan_sigmas: the scale planned on is the multiple of ``scale_step``
+            nearest to the estimate less this many standard deviations [-]
+            (0: nearest to the estimate): over-estimating the grip is the
+            dangerous side.
     """
 
     def __init__(self, make_planner: Callable[[Surface], object], executor, surface: Surface,
-                 scale_step: float, switch_threshold: float, std_max: float, switch_sigmas: float = 0.0):
+                 scale_step: float, switch_threshold: float, std_max: float, switch_sigmas: float = 0.0,
+                 plan_sigmas: float = 0.0):
         self._make = make_planner
         self.executor = executor
         self.surface = surface
         self.scale_step, self.switch_threshold, self.std_max = float(scale_step), float(switch_threshold), float(std_max)
-        self.switch_sigmas = float(switch_sigmas)
+        self.switch_sigmas, self.plan_sigmas = float(switch_sigmas), float(plan_sigmas)
         self.scale = 1.0
         self._planners = {1.0: make_planner(surface)}
         self.current = self._planners[1.0]
@@ -298,11 +303,11 @@ class FrictionAdaptingPlanner:
         """The scale to plan on, given the estimate ``est``: the current one
         unless ``est`` is confident and far enough (beyond the threshold and
         beyond ``switch_sigmas`` standard deviations), else the multiple of
-        ``scale_step`` nearest to it."""
+        ``scale_step`` nearest to it less ``plan_sigmas`` deviations."""
         gap = abs(est.scale - self.scale)
         if est.std > self.std_max or gap <= self.switch_threshold or gap <= self.switch_sigmas * est.std:
             return self.scale
-        return round(round(est.scale / self.scale_step) * self.scale_step, 6)
+        return round(round((est.scale - self.plan_sigmas * est.std) / self.scale_step) * self.scale_step, 6)
 
     def plan(self, state, t0_s: float = 0.0, s_ref_m: float | None = None, keep_tree: bool = False):
         est = self.executor.friction.estimate()

@@ -133,6 +133,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   friction_switch_threshold: 0.035  # [-] switch only when the estimate of D / nominal is further than this from the one planned on
   friction_std_max: 0.04        # [-] ... and the estimate's standard deviation is at most this
   friction_switch_sigmas: 2.0   # [-] ... and the estimate is further than this many standard deviations from it
+  friction_plan_sigmas: 0.0     # [-] plan on the step nearest to the estimate less this many standard deviations
   friction_forgetting: 0.98     # [-] weight of older measurements per 0.2 s window (1 = never forget)
 
 refine:                        # refinement of each searched plan into a locally optimal one (planner/refine.py)

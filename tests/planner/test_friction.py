@@ -176,3 +176,18 @@ def test_tracking_executor_feeds_the_estimate_and_switches_its_model():
     ex.set_model_surface(scaled_surface(sur, 0.9), switch)
     assert ex.friction_summary()["D_scale_model"] == pytest.approx(0.9)
     assert ex.friction_summary()["switches"] == [dataclasses.asdict(switch)]
+
+
+def test_plan_sigmas_plans_on_the_lower_side_of_a_noisy_estimate():
+    """Oschersleben with 10 % more grip read 1.137 +/- 0.032 at t = 2.4 s:
+    nearest to the estimate is D x 1.15, one deviation below it 1.105 and so
+    D x 1.10. A sure estimate plans on its own step either way."""
+    sur = load_surface()
+    kw = dict(scale_step=0.05, switch_threshold=0.035, std_max=0.04, switch_sigmas=2.0)
+    nearest = FrictionAdaptingPlanner(_Planner, _Executor(), sur, **kw)
+    lower = FrictionAdaptingPlanner(_Planner, _Executor(), sur, plan_sigmas=1.0, **kw)
+    early = FrictionEstimate(1.137, 0.032, 12)
+    assert nearest.target_scale(early) == pytest.approx(1.15)
+    assert lower.target_scale(early) == pytest.approx(1.10)
+    sure = FrictionEstimate(0.899, 0.005, 60)
+    assert nearest.target_scale(sure) == lower.target_scale(sure) == pytest.approx(0.90)
