@@ -32,8 +32,10 @@ to the feedback.
 
 :class:`FrictionAdaptingPlanner` wraps the planner: before each plan, once
 the estimate is confident (standard deviation at most ``std_max``) and
-further than ``switch_threshold`` from the scale it plans on, it plans on
-the surface of the nearest scale on a lattice of ``scale_step``: that
+further than ``switch_threshold`` and than ``switch_sigmas`` of its
+standard deviations from the scale it plans on, it plans on the surface of
+the scale on a lattice of ``scale_step`` nearest to the estimate (less
+``plan_sigmas`` deviations, 0 by default): that
 surface's ESM (built once, then from the ESM cache) and a planner for it,
 and it tells the executor to track, realise and predict on that surface too.
 """

@@ -20,7 +20,10 @@ positive. Enter through :func:`load_road` (a shipped name or a ``.yaml`` /
   the search's swept test;
 * :mod:`planner.road.obstacle_constraints` -- the obstacles as smooth CasADi
   constraints on a disc cover of the car, shared by the OCP and the
-  refinement (imported by them only, not by this package);
+  refinement, and their cross-sections on the road's normals (imported by
+  them and by the gates only, not by this package);
+* :mod:`planner.road.gates` -- the obstacles as gates, the search's early
+  test for a child that can no longer pass one (imported by the search);
 * :mod:`planner.road.loader` -- :func:`load_road` and the shipped tracks folder.
 """
 from __future__ import annotations

@@ -41,20 +41,10 @@ from __future__ import annotations
 import numpy as np
 
 from planner.road.obstacle_constraints import obstacle_cross_sections
+from planner.road.obstacles import station_range
 
 #: Largest station spacing of the gates over an obstacle's range [m] (at least three: its ends and middle).
 GATE_STEP_M = 0.25
-
-
-def station_range(obstacle, road) -> tuple[float, float]:
-    """The obstacle's ``(s_lo_m, s_hi_m)`` [m], as the loader placed it, or
-    (a shape built by hand) from its boundary projected onto the road."""
-    if np.isfinite(obstacle.s_lo_m) and np.isfinite(obstacle.s_hi_m):
-        return float(obstacle.s_lo_m), float(obstacle.s_hi_m)
-    b = obstacle.boundary()
-    s, _ = road.to_frenet(b[:, 0], b[:, 1])
-    su = np.asarray(road.unwrap_progress(s, s[0]), dtype=float)
-    return float(su.min()), float(su.max())
 
 
 class ObstacleGates:

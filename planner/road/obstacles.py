@@ -438,6 +438,12 @@ def _place_on_road(tag: str, fields: Sequence[str], boundary: np.ndarray, piece_
             raise RoadError(f"{tag}: field{'s' if len(fields) > 1 else ''} "
                             f"{', '.join(repr(f) for f in fields)}: the obstacle lies wholly off the road "
                             f"(its nearest point is {gap:.2f} m beyond an edge)")
+    return _stations_covered(road, s, s_hint)
+
+
+def _stations_covered(road: "Road", s: np.ndarray, s_hint: float | None = None) -> tuple[float, float]:
+    """The range [m] of the boundary stations ``s`` (unwrapped about
+    ``s_hint``, default the first), with ``lo`` in [0, length) on a closed road."""
     ref = s[0] if s_hint is None else s_hint
     su = np.asarray(road.unwrap_progress(s, ref), dtype=float)
     lo, hi = float(np.min(su)), float(np.max(su))
@@ -445,6 +451,17 @@ def _place_on_road(tag: str, fields: Sequence[str], boundary: np.ndarray, piece_
         shift = math.floor(lo / road.length_m) * road.length_m
         lo, hi = lo - shift, hi - shift
     return lo, hi
+
+
+def station_range(obstacle: Obstacle, road: "Road") -> tuple[float, float]:
+    """The obstacle's ``(s_lo_m, s_hi_m)`` [m]: as the loader placed it, or,
+    for a shape built by hand, its boundary projected onto ``road`` by the
+    loader's rule."""
+    if math.isfinite(obstacle.s_lo_m) and math.isfinite(obstacle.s_hi_m):
+        return float(obstacle.s_lo_m), float(obstacle.s_hi_m)
+    b = obstacle.boundary()
+    s, _ = road.to_frenet(b[:, 0], b[:, 1])
+    return _stations_covered(road, np.asarray(s, dtype=float))
 
 
 def _inside_test(pieces: Sequence[ConvexPiece]):
