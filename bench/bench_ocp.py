@@ -12,12 +12,12 @@
   ``--circuits`` picks some of them.
 
 Default mesh and settings of :func:`ocp.optimize.scenario` (with
-``--guess``, ``--blas-threads`` and ``--continuation`` applied); median of
+``--guess``, ``--blas-threads``, ``--continuation`` and ``--vm`` applied); median of
 ``--runs`` runs, with the ratio to the aim (below 1 meets it).
 
     .venv/bin/python bench/bench_ocp.py [--runs 3] [--only uturn|sbmp_circuit] [--tum] [--N INT]
         [--guess centreline,profile] [--circuits Norisring,Spa] [--blas-threads 1]
-        [--continuation 2 [--duals]]
+        [--continuation 2 [--duals]] [--vm]
 """
 from __future__ import annotations
 
@@ -95,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blas-threads", type=int, default=None, help="options.blas_threads (default: the settings')")
     ap.add_argument("--continuation", type=int, default=None, help="options.continuation (default 1: off)")
     ap.add_argument("--duals", action="store_true", help="options.continuation_duals: carry the multipliers")
+    ap.add_argument("--vm", action="store_true",
+                    help="options.compiled = false: the interval functions in CasADi's virtual machine "
+                         "(the default runs them as compiled C)")
     ap.add_argument("--skip-cases", action="store_true", help="only the --tum table")
     args = ap.parse_args(argv)
     options = {}
@@ -104,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         options["continuation"] = args.continuation
     if args.duals:
         options["continuation_duals"] = True
+    if args.vm:
+        options["compiled"] = False
     guesses = args.guess.split(",") if args.guess else [scenario("uturn").options.guess]
     ok = True
     for name in CASES:

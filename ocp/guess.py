@@ -39,15 +39,14 @@ import logging
 import math
 from typing import Callable, Sequence
 
-import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from esm.limits import longitudinal_limits, sliding_brake_limit, traction_braking_passes
 from ocp.errors import OcpError
 from ocp.problem import NU, NX, OcpProblem, RoadOnMesh, SpatialInput, SpatialState
 from planner.errors import RoadError
 from planner.road.footprint import corner_offsets
+from planner.road.racing_line import SmoothLineQP
 from planner.road.obstacle_constraints import DiscCover, SideChoice, choose_sides, obstacle_cross_sections
 
 log = logging.getLogger(__name__)
@@ -211,13 +210,6 @@ class SteadyStates:
         return beta, delta, lam
 
 
-def _sparse_dm(m: sp.spmatrix) -> ca.DM:
-    m = sp.csc_matrix(m)
-    m.sum_duplicates()
-    m.sort_indices()
-    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data)
-
-
 def problem_obstacles(problem: OcpProblem) -> tuple:
     """The obstacles of the problem's road (``road.obstacles``; none if the road has no such attribute)."""
     return tuple(getattr(problem.road, "obstacles", ()) or ())
@@ -374,15 +366,9 @@ def _obstacle_line_bounds(problem: OcpProblem, s: np.ndarray, sides: Sequence[Si
 def racing_line(problem: OcpProblem, ds_m: float | None = None,
                 margin_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A smooth line within the road from the start state: least squared
-    second differences of its points.
-
-    Minimises the sum of the squared second differences of the line's
-    points ``c(s_i) + n_i normal(s_i)`` over the lateral offsets ``n_i`` at
-    the centreline's stations ``options.guess_line_ds_m`` apart. A second
-    difference is the line's curvature times the square of its local station
-    spacing, so the objective trades curvature against length: through a
-    long arc the line keeps to the inside (on a circle of radius ``rho`` the
-    term is ``rho dtheta^2``), into and out of it it straightens. Bounds:
+    second differences of its points (:class:`planner.road.racing_line.SmoothLineQP`,
+    the QP the planner's line guidance solves too), at the centreline's
+    stations ``options.guess_line_ds_m`` apart. Bounds:
     ``-w_right + m <= n_i <= w_left - m`` (``m`` = half the car's width plus
     ``options.guess_line_margin_m``) and the first two offsets at the start's
     (so the line leaves along the road). A convex QP, solved by OSQP. On a
@@ -399,28 +385,17 @@ def racing_line(problem: OcpProblem, ds_m: float | None = None,
     s = _stations(p, ds_m or p.options.guess_line_ds_m)
     th = road.theta(s)
     cx, cy = road.to_cartesian(s, np.zeros_like(s))
-    m = len(s)
-    D = sp.diags([np.ones(m - 2), -2.0 * np.ones(m - 2), np.ones(m - 2)], [0, 1, 2], shape=(m - 2, m))
-    A = sp.vstack([D @ sp.diags(-np.sin(th)), D @ sp.diags(np.cos(th))]).tocsr()
-    b = np.concatenate([D @ cx, D @ cy])
-    H = _sparse_dm((A.T @ A).tocsc())
-    g = A.T @ b
     half = 0.5 * p.vehicle.width_m + (p.options.guess_line_margin_m if margin_m is None else margin_m)
     hi = road.w_left(s) - half
     lo = np.minimum(-road.w_right(s) + half, hi)
     lo[:2] = hi[:2] = p.start.n_m
-    qp = ca.conic("racing_line", "osqp", {"h": H.sparsity(), "a": ca.Sparsity(0, m)},
-                  {"print_time": False, "error_on_fail": False,
-                   "osqp": {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 20000,
-                            "polish": True}})
-    sol = qp(h=H, g=g, lbx=lo, ubx=hi)
-    n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
+    qp = SmoothLineQP(cx, cy, th)
+    n = qp.offsets(lo, hi)
     if obstacles_in_window(p):
         sides = obstacle_sides(p, s, n)
         lo_o, hi_o = _obstacle_line_bounds(p, s, sides, half, lo, hi)
         lo_o[:2] = hi_o[:2] = p.start.n_m
-        sol = qp(h=H, g=g, lbx=lo_o, ubx=hi_o)
-        n = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo_o, hi_o)
+        n = qp.offsets(lo_o, hi_o)
     return s, n
 
 

@@ -191,6 +191,11 @@ class OcpOptions:
     guess_brake_share: float = field(float, required=False, default=0.7, positive=True, high=1.0,
                                      doc="share of the sliding deceleration limit (esm.limits) the profile "
                                          "guess brakes with")
+    compiled: bool = field(bool, required=False, default=True,
+                           doc="evaluate the interval functions (constraints, time, their Jacobian, gradient "
+                               "and Lagrangian Hessian) as compiled C (esm.common.compiled; the same "
+                               "arithmetic, so the same iterates) instead of in CasADi's virtual machine; "
+                               "without a C compiler the virtual machine is used, with a warning")
     blas_threads: int = field(int, required=False, default=1, low=1, high=64,
                               doc="threads of the BLAS under the linear solver (1: the same iterates on "
                                   "every machine and run)")

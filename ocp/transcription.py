@@ -70,12 +70,14 @@ every equality by the magnitude of its terms.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 
 import casadi as ca
 import numpy as np
 
+from esm.common.compiled import compiled_function
 from esm.common.sparse_assembly import ccs_union as _ccs, scatter_matrix as _scatter
 from esm.model import dynamics, load_residual
 from ocp.errors import OcpError
@@ -140,11 +142,10 @@ def collocation(scheme: str, degree: int) -> Collocation:
     return Collocation(tau, C, D, B)
 
 
-def _point_expressions(problem: OcpProblem, x, u, z, kappa) -> dict:
+def _point_expressions(veh, surf, x, u, z, kappa) -> dict:
     """Expressions of one collocation point (SX): ``dx_ds`` (list, NX),
     ``dt_ds`` (s/m), ``load_res`` (list, NZ, N; only with algebraic loads
     ``z``), ``corners`` (list, 4, m), ``course`` (rad), ``loads`` (list, NZ, N)."""
-    veh, surf = problem.vehicle, problem.surface
     S, U, Z = SpatialState, SpatialInput, LoadIndex
     n, xi, v, beta, r = x[S.N], x[S.XI], x[S.V], x[S.BETA], x[S.R]
     delta, lam = u[U.DELTA], u[U.LAM]
@@ -178,7 +179,7 @@ def point_function(problem: OcpProblem) -> ca.Function:
     ``xi + beta`` in rad; ``dt_ds`` in s/m.
     """
     x, u, z, kappa = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("z", NZ), ca.SX.sym("kappa")
-    e = _point_expressions(problem, x, u, z, kappa)
+    e = _point_expressions(problem.vehicle, problem.surface, x, u, z, kappa)
     return ca.Function("spatial_point", [x, u, z, kappa],
                        [ca.vertcat(*e["dx_ds"]), e["dt_ds"], ca.vertcat(*e["load_res"]),
                         ca.vertcat(*e["corners"]), e["course"]],
@@ -322,19 +323,26 @@ def _variable_index(N: int, d: int, algebraic: bool) -> tuple[np.ndarray, int]:
     return np.vstack(rows), nw
 
 
-def _interval_functions(problem: OcpProblem, coll: Collocation, x_scale: np.ndarray, u_scale: np.ndarray,
+def _interval_functions(veh, surf, coll: Collocation, x_scale: np.ndarray, u_scale: np.ndarray,
                         z_scale: np.ndarray, algebraic: bool) -> dict[str, ca.Function]:
     """SX functions of one interval of local (scaled) variables ``v`` and
-    parameters ``p = [kappa_1..kappa_d, h_m]``: constraints and time
+    parameters ``p = [kappa_1..kappa_d, h_m, n_scale_m]`` (``n_scale_m`` the
+    lateral offset's scale; ``x_scale``'s own entry for it is not used): constraints and time
     (``interval``), their derivatives (``jac``, ``grad``, ``hess``: the upper
     triangle of the Hessian of ``sigma dt + lam' g``), and the outputs of the
     solution (``aux``: ``dt_ds`` and loads at the points)."""
     d = len(coll.tau)
     nv = 2 * NX + d * NX + NU + (d * NZ if algebraic else 0)
     v = ca.SX.sym("v", nv)
-    p = ca.SX.sym("p", d + 1)
+    p = ca.SX.sym("p", d + 2)
     h = p[d]
-    xs, us, zs = ca.DM(x_scale), ca.DM(u_scale), ca.DM(z_scale)
+    # the lateral offset's scale (the road's half-width) is the parameter
+    # p[d + 1], so the functions, and their compiled code, are the same on
+    # every road for one car, surface and scheme
+    x_scales = [ca.SX(float(x_scale[k])) for k in range(NX)]
+    x_scales[SpatialState.N] = p[d + 1]
+    xs = ca.vertcat(*x_scales)
+    us, zs = ca.DM(u_scale), ca.DM(z_scale)
     i = 0
 
     def take(size: int, scale: ca.DM) -> ca.SX:
@@ -348,8 +356,8 @@ def _interval_functions(problem: OcpProblem, coll: Collocation, x_scale: np.ndar
     u = take(NU, us)
     z = [take(NZ, zs) for _ in range(d)] if algebraic else [None] * d
     xb = take(NX, xs)
-    mg = problem.vehicle.mass_kg * problem.vehicle.gravity_mps2
-    pts = [_point_expressions(problem, xc[j], u, z[j], p[j]) for j in range(d)]
+    mg = veh.mass_kg * veh.gravity_mps2
+    pts = [_point_expressions(veh, surf, xc[j], u, z[j], p[j]) for j in range(d)]
     g_coll, g_res, g_corner, g_course = [], [], [], []
     for j in range(d):
         slope = coll.C[0, j] * xa
@@ -380,6 +388,33 @@ def _interval_functions(problem: OcpProblem, coll: Collocation, x_scale: np.ndar
         "hess_sp": hess.sparsity(),
         "aux": ca.Function("ocp_interval_aux", [v, p], [dt_ds, loads]),
     }
+
+
+@functools.lru_cache(maxsize=8)
+def _interval_set(veh, surf, scheme: str, degree: int, x_scale: tuple, u_scale: tuple, z_scale: tuple,
+                  algebraic: bool, compiled: bool) -> tuple[dict, dict]:
+    """The interval functions of one car, surface, scheme and scaling
+    (:func:`_interval_functions`) and the ones Ipopt's callbacks evaluate:
+    the same, or with ``compiled`` their compiled C (:func:`_compiled`).
+    Kept for the process: they depend on nothing else (not the road, whose
+    curvature, interval lengths and lateral scale are parameters), so
+    repeated solves skip building and generating them."""
+    fn = _interval_functions(veh, surf, collocation(scheme, degree), np.asarray(x_scale), np.asarray(u_scale),
+                             np.asarray(z_scale), algebraic)
+    return fn, (_compiled(fn) if compiled else fn)
+
+
+def _compiled(fn: dict) -> dict:
+    """The interval functions of ``fn`` that Ipopt's callbacks evaluate, compiled to C
+    (:func:`esm.common.compiled.compiled_function`, cached on disk; the same
+    arithmetic as the virtual machine, so the same values bit for bit), the
+    sparsity patterns as they are."""
+    out = dict(fn)
+    for key in ("interval", "jac", "grad", "hess"):
+        f = fn[key]
+        if isinstance(f, ca.Function):
+            out[key] = compiled_function(f).function
+    return out
 
 
 def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray,
@@ -603,11 +638,15 @@ def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None)
     u_scale[U.DELTA], u_scale[U.LAM] = veh.delta_max_rad, 1.0
     z_scale = np.full(NZ, 0.5 * mg)
 
-    fn = _interval_functions(problem, coll, x_scale, u_scale, z_scale, algebraic)
+    # the NLP's own graph (which CasADi may differentiate) keeps the SX
+    # functions fn; the derivative functions Ipopt calls run fc, compiled ones
+    x_key = tuple(1.0 if k == S.N else float(x_scale[k]) for k in range(NX))   # (the lateral scale is p[d + 1])
+    fn, fc = _interval_set(veh, problem.surface, opts.scheme, opts.degree, x_key, tuple(u_scale),
+                           tuple(z_scale), algebraic, opts.compiled)
     idx, nw = _variable_index(N, d, algebraic)          # (nv, N)
     nv = idx.shape[0]
     ng = fn["interval"].size1_out(0)
-    P = ca.DM(np.vstack([kappa_c.T, h[None, :]]))        # (d+1, N)
+    P = ca.DM(np.vstack([kappa_c.T, h[None, :], np.full((1, N), x_scale[S.N])]))    # (d+2, N)
 
     w = ca.MX.sym("w", nw)
     p_sym = ca.MX.sym("p", 0)
@@ -638,7 +677,7 @@ def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None)
     J = T + J_rate
 
     # gradient of the time: interval gradients added into their variables
-    GR = fn["grad"].map(N)(V, P)                         # (nv, N)
+    GR = fc["grad"].map(N)(V, P)                         # (nv, N)
     grad_sum = _scatter(idx.T.ravel(), nw)
     grad_f = ca.mtimes(grad_sum, ca.vec(GR)) + grad_rate
 
@@ -648,7 +687,7 @@ def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None)
     k = np.repeat(np.arange(N), len(jr))
     rows_g = k * ng + np.tile(jr, N)
     cols_g = idx[np.tile(jc, N), k]
-    JV = ca.vec(fn["jac"].map(N)(V, P))
+    JV = ca.vec(fc["jac"].map(N)(V, P))
     row0 = ng * N
     for b in blocks:                                     # obstacle blocks: rows after the intervals'
         br, bc = (np.asarray(a) for a in b["fn"]["jac_sp"].get_triplet())
@@ -688,7 +727,7 @@ def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None)
     sigma = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", ng * N + ng_obs)
     lam_int = ca.reshape(lam_g[:ng * N], ng, N) if blocks else ca.reshape(lam_g, ng, N)
-    HV = ca.vec(fn["hess"].map(N)(V, P, ca.repmat(sigma, 1, N), lam_int))
+    HV = ca.vec(fc["hess"].map(N)(V, P, ca.repmat(sigma, 1, N), lam_int))
     h_nz = ca.mtimes(_scatter(hess_pos[:n_int], hess_nnz), HV)
     if H_rate is not None:
         const = np.bincount(hess_pos[n_int:n_int + n_rate], weights=rate[2][upper], minlength=hess_nnz)
@@ -702,9 +741,15 @@ def transcribe(problem: OcpProblem, sides: tuple[SideChoice, ...] | None = None)
         pos, row0 = pos + nb * nh, row0 + nb * ngb
     hess_l = ca.MX(hess_sp, h_nz)
 
+    if fc is fn:
+        g_d, J_d = g, J
+    else:                                                # the same values, from the compiled interval function
+        Gc, DTc = fc["interval"].map(N)(V, P)
+        g_d = ca.vertcat(ca.vec(Gc), g[ng * N:]) if blocks else ca.vec(Gc)
+        J_d = ca.sum2(DTc) + J_rate
     derivatives = {
-        "grad_f": ca.Function("nlp_grad_f", [w, p_sym], [J, grad_f], ["x", "p"], ["f", "grad_f_x"]),
-        "jac_g": ca.Function("nlp_jac_g", [w, p_sym], [g, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        "grad_f": ca.Function("nlp_grad_f", [w, p_sym], [J_d, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [w, p_sym], [g_d, jac_g], ["x", "p"], ["g", "jac_g_x"]),
         "hess_lag": ca.Function("nlp_hess_l", [w, p_sym, sigma, lam_g], [hess_l],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }

@@ -239,6 +239,20 @@ class CostsConfig:
                                doc="distance from the edge inside which the edge cost applies")
     w_siblings_m: float = field(float, "m", low=0.0, doc="cost of a node all of whose siblings are infeasible, "
                                                          "scaled by the infeasible share (0 = off)")
+    w_line_m_per_m2: float = field(
+        float, "m/m^2", low=0.0,
+        doc="line guidance: cost per primitive per squared metre between the primitive's end and the road's "
+            "smooth racing line (planner.road.racing_line.road_line: least squared second differences "
+            "within the road) at its station (0 = off)")
+    line_margin_m: float = field(float, "m", low=0.0,
+                                 doc="the racing line of the line guidance keeps half the car's width plus "
+                                     "this from each edge")
+    terminal_extra_primitives: int = field(
+        int, "", low=0, high=16,
+        doc="terminal value of a horizon node: the progress it loses against v_max over this many more "
+            "primitives, by the heuristic's bound from its station and speed, is added to its cost (and the "
+            "heuristic looks that much further), so that of two horizon nodes at the same station the "
+            "faster one is preferred (0 = off: the paper's progress over the horizon alone)")
 
 
 @dataclasses.dataclass(frozen=True)

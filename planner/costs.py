@@ -31,7 +31,7 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
     """The cost and terminal sections as the search applies them: as given,
     or with ``costs.augmentations_enabled`` false the plain search (every
     augmentation weight 0, heuristic weight 1 and no improvement searches,
-    the top-speed bound, no prunes, no terminal terms, no goal look-ahead,
+    the top-speed bound, no prunes, no line guidance, no terminal terms or terminal value, no goal look-ahead,
     no fail-safe tail)."""
     costs, terminal = config.costs, config.terminal
     if costs.augmentations_enabled:
@@ -40,7 +40,7 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
         costs, heuristic_weight=1.0, improve_weights=(), heuristic_envelope=False, prune_lateral=False, prune_obstacles=False,
         prune_overspeed=False,
         w_overspeed_m_per_mps=0.0, w_dv_m_per_mps2=0.0, w_dbeta_m_per_rad2=0.0, w_dr_m_per_radps2=0.0,
-        w_edge_m=0.0, w_siblings_m=0.0)
+        w_edge_m=0.0, w_siblings_m=0.0, w_line_m_per_m2=0.0, terminal_extra_primitives=0)
     plain_terminal = dataclasses.replace(
         terminal, w_term_beta_m_per_rad2=0.0, w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0,
         w_term_overspeed_m_per_mps2=0.0, goal_lookahead=False, failsafe_enabled=False)

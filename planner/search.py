@@ -63,6 +63,7 @@ from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
 from planner.road.gates import ObstacleGates
 from planner.road.obstacles import SweptCheck, footprint_clearance
+from planner.road.racing_line import clear_of_obstacles, road_line
 from planner.state import State
 
 log = logging.getLogger(__name__)
@@ -458,9 +459,18 @@ class Planner:
         if costs.heuristic_envelope:
             self.envelope_bound = EnvelopeBound(
                 road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
-                vehicle.width_m, timing.primitive_duration_s, timing.horizon_primitives,
+                vehicle.width_m, timing.primitive_duration_s,
+                timing.horizon_primitives + costs.terminal_extra_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
                 beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip())
+        #: The road's smooth racing line (stations, lateral offsets [m]) for
+        #: the line guidance (``costs.w_line_m_per_m2``); None when it is off.
+        self.line = None
+        if costs.w_line_m_per_m2 > 0.0:
+            s_line, d_line = road_line(road, 0.5 * vehicle.width_m + costs.line_margin_m)
+            #: its weight [-] per station: 0 within costs.obstacle_reach_m of an obstacle
+            self.line_weight = clear_of_obstacles(road, s_line, costs.obstacle_reach_m).astype(float)
+            self.line = (s_line, d_line)
         #: Tightest radius [m] of an inside road edge (inf on a straight road):
         #: a chord between two checked corner positions can cut into an inside
         #: edge by at most chord^2 / (8 R); floored at 1 m.
@@ -491,13 +501,30 @@ class Planner:
         """Cost-to-go [m] at ``depth``: the distance lost against ``v_max``
         over the remaining horizon by the bound (admissible with the top-speed
         bound, which ``plain`` forces), plus the overspeed term with the
-        envelope."""
-        k_rem = self.config.timing.horizon_primitives - int(depth)
+        envelope. The remaining horizon includes ``costs.terminal_extra_primitives``
+        beyond the horizon (the terminal value, :meth:`_child_costs`)."""
+        k_rem = self.config.timing.horizon_primitives - int(depth) + self.active_costs.terminal_extra_primitives
         bound = self.top_speed_bound if (plain or self.envelope_bound is None) else self.envelope_bound
         h = progress_lost_m(bound.distance(s_m, v_mps, k_rem), self.vehicle.v_max_mps, self.config.timing, k_rem)
         if bound is self.envelope_bound and self.active_costs.w_overspeed_m_per_mps > 0.0:
             h = h + overspeed_cost_m(bound.overspeed_mps(s_m, v_mps), self.active_costs)
         return h
+
+    def line_at(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The line guidance's racing line at the stations ``s_m`` [m]
+        (unwrapped ok; linear between its stations, periodic on a closed
+        road, held beyond the ends of an open one): its lateral offset [m]
+        and its weight [-] (0 near an obstacle, where the line says nothing)."""
+        s_line, d_line = self.line
+        if self.road.closed:
+            s, period = self.road.wrap_s(s_m), self.road.length_m
+            return (np.interp(s, s_line, d_line, period=period),
+                    np.interp(s, s_line, self.line_weight, period=period))
+        return np.interp(s_m, s_line, d_line), np.interp(s_m, s_line, self.line_weight)
+
+    def line_offset_m(self, s_m: np.ndarray) -> np.ndarray:
+        """Lateral offset [m] of the line guidance's racing line at ``s_m`` [m] (:meth:`line_at`)."""
+        return self.line_at(s_m)[0]
 
     def terminal_cost_m(self, s_m: np.ndarray, psi_rad: np.ndarray, v_mps: np.ndarray,
                         beta_rad: np.ndarray, r_radps: np.ndarray) -> np.ndarray:
@@ -521,10 +548,17 @@ class Planner:
             step = step + edge_cost_m(ch.edge_m, self.config.road.road_margin_m, costs)
         if costs.w_siblings_m > 0.0:
             step = step + siblings_cost_m(len(ch), ch.n_tried, costs)
+        if self.line is not None:
+            d_line, on_line = self.line_at(ch.s_m)
+            step = step + costs.w_line_m_per_m2 * on_line * (ch.d_m - d_line) ** 2
         if use_terminal and depth == k_hor:
             step = step + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)
-        g = nodes.g[nid] + step
         h = self.heuristic_m(ch.s_m, ch.v_mps, depth)
+        if depth == k_hor and costs.terminal_extra_primitives > 0:
+            # the terminal value: the bound's loss over the extra primitives
+            # is the horizon node's own cost, not an estimate still to come
+            step, h = step + h, np.zeros_like(h)
+        g = nodes.g[nid] + step
         f = g + weight * h
         if use_terminal and terminal.terminal_every_depth and depth < k_hor:
             f = f + self.terminal_cost_m(ch.s_m, ch.psi_rad, ch.v_mps, ch.beta_rad, ch.r_radps)

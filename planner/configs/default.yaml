@@ -92,6 +92,9 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   w_edge_m: 0.0                # [m] at the road edge, quadratic to 0 at edge_band_m (0 = off)
   edge_band_m: 1.0             # [m] band inside the edges where the edge cost applies
   w_siblings_m: 0.0            # [m] times the share of infeasible siblings (0 = off)
+  w_line_m_per_m2: 2.0         # [m/m^2] line guidance: per primitive, per squared metre off the road's smooth racing line at its end (0 = off)
+  line_margin_m: 0.5           # [m] that line keeps half the car's width plus this from each edge
+  terminal_extra_primitives: 0  # [-] terminal value: the bound's progress lost over this many primitives after the horizon, added to a horizon node's cost (0 = off)
 
 terminal:                      # terminal viability at the horizon: the search ends at a fast
                                # node, which must still be able to take the road that follows

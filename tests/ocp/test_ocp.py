@@ -256,6 +256,22 @@ def test_closed_form_loads_give_the_same_optimum(uturn_problem, uturn_solution):
     assert np.allclose(res.mesh.Fzf_N + res.mesh.Fzr_N, 1294.0 * 9.81, rtol=1e-9)
 
 
+def test_compiled_interval_functions_give_the_same_iterates(uturn_problem):
+    """The compiled C interval functions (the default) run the virtual
+    machine's arithmetic: the same iterations and the same solution, bit for
+    bit, as options.compiled = false."""
+    from esm.common.compiled import find_compiler
+    if find_compiler() is None:
+        pytest.skip("no C compiler: the compiled path falls back to the virtual machine")
+    assert uturn_problem.options.compiled
+    prob = uturn_problem.with_mesh(12)
+    fast = solve(prob)
+    slow = solve(dataclasses.replace(prob, options=dataclasses.replace(prob.options, compiled=False)))
+    assert fast.success and slow.success
+    assert fast.iterations == slow.iterations
+    np.testing.assert_array_equal(fast.w_opt, slow.w_opt)
+
+
 def test_time_mesh_is_finer_where_the_guess_is_slow(uturn_problem):
     """Intervals of equal guessed travel time: length proportional to the
     guessed speed, so shorter in the 15 m arc than on the straights."""

@@ -126,3 +126,7 @@ def test_plain_search_switches_every_augmentation_off(cfg):
     assert not (plain_costs.prune_lateral or plain_costs.prune_overspeed or plain_terminal.goal_lookahead)
     assert not C.change_cost_on(plain_costs) and not C.terminal_terms_on(plain_terminal)
     assert plain_costs.w_edge_m == plain_costs.w_siblings_m == plain_costs.w_overspeed_m_per_mps == 0.0
+    assert C.active_sections(cfg.replace(costs={"augmentations_enabled": False,
+                                                "terminal_extra_primitives": 3}))[0].terminal_extra_primitives == 0
+    assert C.active_sections(cfg.replace(costs={"augmentations_enabled": False,
+                                                "w_line_m_per_m2": 2.0}))[0].w_line_m_per_m2 == 0.0

@@ -85,6 +85,50 @@ def test_plain_heuristic_never_overestimates_on_a_straight(setup):
         assert progress <= bound + 1e-9
 
 
+def test_terminal_value_is_the_bounds_loss_after_the_horizon(setup):
+    """With costs.terminal_extra_primitives = 2, a plan's cost is the
+    progress it loses over the horizon plus what the heuristic's bound loses
+    over two more primitives from its last node's station and speed (the
+    node's station comes from the search's raster, hence the tolerance)."""
+    veh, sur, m, cfg = setup
+    road = straight_road(600.0, 10.0)
+    timing, k_hor = cfg.timing, cfg.timing.horizon_primitives
+    for extra in (0, 2):
+        planner = Planner(m, road, veh, sur, cfg.replace(costs={"terminal_extra_primitives": extra}))
+        plan = planner.plan(start_state(road, 10.0))
+        assert plan.depth == k_hor and plan.stats.stop_reason == "horizon"
+        lost = veh.v_max_mps * k_hor * timing.primitive_duration_s - (plan.s_m[-1] - plan.s_m[0])
+        term = 0.0
+        if extra:
+            reach = planner.envelope_bound.distance(plan.s_m[-1], plan.state(S.V)[-1], extra)
+            term = veh.v_max_mps * extra * timing.primitive_duration_s - float(reach)
+            assert term > 1.0                      # still below top speed at the horizon: a real term
+        assert plan.stats.cost_m == pytest.approx(lost + term, abs=0.1)
+
+
+def test_line_guidance_cost_is_the_squared_offset_from_the_line(setup):
+    """With costs.w_line_m_per_m2 = 2, a plan's cost is the progress it
+    loses plus 2 m per squared metre between each primitive's end and the
+    road's racing line there (the nodes' stations and offsets come from the
+    search's raster, hence the tolerance). Started 2 m left of the line, the
+    plan pays for the offset and closes it."""
+    veh, sur, m, cfg = setup
+    road = straight_road(600.0, 10.0)
+    timing, k_hor = cfg.timing, cfg.timing.horizon_primitives
+    planner = Planner(m, road, veh, sur, cfg.replace(costs={"w_line_m_per_m2": 2.0}))
+    s_line, d_line = planner.line
+    assert np.max(np.abs(np.diff(d_line, 2))) < 1e-3                  # a straight line on a straight road
+    plan = planner.plan(start_state(road, 20.0, d_m=float(np.interp(0.0, s_line, d_line)) + 2.0))
+    assert plan.depth == k_hor and plan.stats.stop_reason == "horizon"
+    S_ = StateIndex
+    s_n, d_n = road.to_frenet(plan.node_states[1:, S_.X], plan.node_states[1:, S_.Y])
+    off = d_n - planner.line_offset_m(s_n)
+    lost = veh.v_max_mps * k_hor * timing.primitive_duration_s - (plan.s_m[-1] - plan.s_m[0])
+    assert plan.stats.cost_m == pytest.approx(lost + 2.0 * float(np.sum(off ** 2)), abs=0.2)
+    assert 2.0 * float(np.sum(off ** 2)) > 1.0                       # the offset was paid for ...
+    assert abs(off[-1]) < 0.5                                         # ... and closed by the horizon
+
+
 def test_plan_stays_on_the_road(uturn_planner):
     road, veh = uturn_planner.road, uturn_planner.vehicle
     for s0, v0 in ((0.0, 12.0), (35.0, 8.0)):
@@ -203,18 +247,20 @@ def test_lateral_prune_holds_the_friction_limit(setup):
 
 @pytest.fixture(scope="module")
 def first_search_planner(setup):
-    """The U-turn planner without improvement searches."""
+    """The U-turn planner without improvement searches (and without the line
+    guidance, which changes the roots' plans these answers were taken on)."""
     veh, sur, m, cfg = setup
-    return Planner(m, load_road("uturn"), veh, sur, cfg.replace(costs={"improve_weights": ()}))
+    return Planner(m, load_road("uturn"), veh, sur, cfg.replace(costs={"improve_weights": (), "w_line_m_per_m2": 0.0}))
 
 
 @pytest.fixture(scope="module")
 def improving_planner(setup):
     """The U-turn planner with one improvement search at weight 1.2 and
     120 batches, without the wall-clock backstop (so the answers do not
-    depend on the machine)."""
+    depend on the machine), and without the line guidance."""
     veh, sur, m, cfg = setup
-    cfg = cfg.replace(costs={"improve_weights": (1.2,), "improve_max_batches": 120, "improve_time_max_s": 0.0})
+    cfg = cfg.replace(costs={"improve_weights": (1.2,), "improve_max_batches": 120, "improve_time_max_s": 0.0,
+                             "w_line_m_per_m2": 0.0})
     return Planner(m, load_road("uturn"), veh, sur, cfg)
 
 
@@ -246,7 +292,7 @@ def test_improvement_search_past_its_backstop_keeps_the_first_plan(setup, first_
     plan is the first search's."""
     veh, sur, m, cfg = setup
     late = Planner(m, first_search_planner.road, veh, sur,
-                   cfg.replace(costs={"improve_weights": (1.2,), "improve_time_max_s": 1e-6}))
+                   cfg.replace(costs={"improve_weights": (1.2,), "improve_time_max_s": 1e-6, "w_line_m_per_m2": 0.0}))
     st = start_state(first_search_planner.road, 12.0)
     a, b = first_search_planner.plan(st), late.plan(st)
     assert b.stats.improved == 0
