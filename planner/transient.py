@@ -167,11 +167,16 @@ def hermite(x0, f0, x1, f1, h: float, theta: float):
 def input_profile(u0: np.ndarray, u_target: np.ndarray, steps: int, ramp_steps) -> np.ndarray:
     """Ramp-and-hold input samples: (C, steps+1) from ``u0`` (C,) to
     ``u_target`` (C,) linearly over the first ``ramp_steps`` steps (one
-    number, or (C,) per child), then held at the target exactly."""
+    number, or (C,) per child), then held at the target exactly; every
+    sample lies between ``u0`` and ``u_target``."""
     n = np.maximum(np.asarray(ramp_steps, dtype=float), 1.0)
     w = np.minimum(np.arange(steps + 1)[None, :] * (1.0 / np.atleast_1d(n))[:, None], 1.0)
     u0 = np.asarray(u0, dtype=float)[:, None]
-    return np.asarray(u_target, dtype=float)[:, None] * w + u0 * (1.0 - w)
+    ut = np.asarray(u_target, dtype=float)[:, None]
+    # the blend can round one unit in the last place past both ends (e.g.
+    # -0.6 to -0.6 giving -0.6000000000000001, outside the input box): keep
+    # it between them, as the exact ramp is
+    return np.clip(ut * w + u0 * (1.0 - w), np.minimum(u0, ut), np.maximum(u0, ut))
 
 
 def ramp_steps_for(change: np.ndarray, rate_max: float, dt_s: float, ramp_steps: int, substeps: int) -> np.ndarray:

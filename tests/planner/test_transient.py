@@ -177,3 +177,14 @@ def test_rate_limited_ramps_take_longer_and_stay_exact(vehicle, gravel):
     np.testing.assert_allclose(d_reach, [-0.1, -0.6, -0.1])
     summ = slow.summaries(12.0, 0.3, -0.5, -0.5, 0.0, dT, lT)
     np.testing.assert_allclose(summ.delta_end_rad, d_reach)
+
+
+def test_input_profile_never_leaves_the_segment_between_its_ends():
+    """The linear blend rounds; the profile is kept between its ends, so a
+    ramp from the box's edge to the box's edge stays exactly on it (found on
+    a U-turn plan whose steering read -0.6000000000000001 against a 0.6 rad
+    bound)."""
+    prof = input_profile(np.array([-0.6, -0.6, 0.1]), np.array([-0.6, 0.3, -0.6]), 40, np.array([5, 7, 40]))
+    assert np.all(prof[0] == -0.6)
+    assert np.all((prof[1] >= -0.6) & (prof[1] <= 0.3)) and prof[1, -1] == 0.3
+    assert np.all((prof[2] >= -0.6) & (prof[2] <= 0.1)) and prof[2, 0] == 0.1 and prof[2, -1] == -0.6
