@@ -409,12 +409,7 @@ def _compiled(fn: dict) -> dict:
     (:func:`esm.common.compiled.compiled_function`, cached on disk; the same
     arithmetic as the virtual machine, so the same values bit for bit), the
     sparsity patterns as they are."""
-    out = dict(fn)
-    for key in ("interval", "jac", "grad", "hess"):
-        f = fn[key]
-        if isinstance(f, ca.Function):
-            out[key] = compiled_function(f).function
-    return out
+    return {**fn, **{key: compiled_function(fn[key]).function for key in ("interval", "jac", "grad", "hess")}}
 
 
 def _rate_penalty(problem: OcpProblem, h: np.ndarray, u_scale: np.ndarray,

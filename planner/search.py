@@ -463,14 +463,15 @@ class Planner:
                 timing.horizon_primitives + costs.terminal_extra_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
                 beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip())
-        #: The road's smooth racing line (stations, lateral offsets [m]) for
-        #: the line guidance (``costs.w_line_m_per_m2``); None when it is off.
+        #: The road's smooth racing line for the line guidance
+        #: (``costs.w_line_m_per_m2``): stations and lateral offsets [m], and
+        #: the weight [-] per station, 0 within ``costs.obstacle_reach_m`` of an
+        #: obstacle (None where no station is near one); None when it is off.
         self.line = None
         if costs.w_line_m_per_m2 > 0.0:
             s_line, d_line = road_line(road, 0.5 * vehicle.width_m + costs.line_margin_m)
-            #: its weight [-] per station: 0 within costs.obstacle_reach_m of an obstacle
-            self.line_weight = clear_of_obstacles(road, s_line, costs.obstacle_reach_m).astype(float)
-            self.line = (s_line, d_line)
+            clear = clear_of_obstacles(road, s_line, costs.obstacle_reach_m)
+            self.line = (s_line, d_line, None if clear.all() else clear.astype(float))
         #: Tightest radius [m] of an inside road edge (inf on a straight road):
         #: a chord between two checked corner positions can cut into an inside
         #: edge by at most chord^2 / (8 R); floored at 1 m.
@@ -515,16 +516,10 @@ class Planner:
         (unwrapped ok; linear between its stations, periodic on a closed
         road, held beyond the ends of an open one): its lateral offset [m]
         and its weight [-] (0 near an obstacle, where the line says nothing)."""
-        s_line, d_line = self.line
-        if self.road.closed:
-            s, period = self.road.wrap_s(s_m), self.road.length_m
-            return (np.interp(s, s_line, d_line, period=period),
-                    np.interp(s, s_line, self.line_weight, period=period))
-        return np.interp(s_m, s_line, d_line), np.interp(s_m, s_line, self.line_weight)
-
-    def line_offset_m(self, s_m: np.ndarray) -> np.ndarray:
-        """Lateral offset [m] of the line guidance's racing line at ``s_m`` [m] (:meth:`line_at`)."""
-        return self.line_at(s_m)[0]
+        s_line, d_line, weight = self.line
+        s, period = (self.road.wrap_s(s_m), self.road.length_m) if self.road.closed else (s_m, None)
+        d = np.interp(s, s_line, d_line, period=period)
+        return d, (1.0 if weight is None else np.interp(s, s_line, weight, period=period))
 
     def terminal_cost_m(self, s_m: np.ndarray, psi_rad: np.ndarray, v_mps: np.ndarray,
                         beta_rad: np.ndarray, r_radps: np.ndarray) -> np.ndarray:

@@ -116,13 +116,14 @@ def test_line_guidance_cost_is_the_squared_offset_from_the_line(setup):
     road = straight_road(600.0, 10.0)
     timing, k_hor = cfg.timing, cfg.timing.horizon_primitives
     planner = Planner(m, road, veh, sur, cfg.replace(costs={"w_line_m_per_m2": 2.0}))
-    s_line, d_line = planner.line
+    s_line, d_line, weight = planner.line
+    assert weight is None                                            # no obstacle: the line weighs 1 everywhere
     assert np.max(np.abs(np.diff(d_line, 2))) < 1e-3                  # a straight line on a straight road
     plan = planner.plan(start_state(road, 20.0, d_m=float(np.interp(0.0, s_line, d_line)) + 2.0))
     assert plan.depth == k_hor and plan.stats.stop_reason == "horizon"
     S_ = StateIndex
     s_n, d_n = road.to_frenet(plan.node_states[1:, S_.X], plan.node_states[1:, S_.Y])
-    off = d_n - planner.line_offset_m(s_n)
+    off = d_n - planner.line_at(s_n)[0]
     lost = veh.v_max_mps * k_hor * timing.primitive_duration_s - (plan.s_m[-1] - plan.s_m[0])
     assert plan.stats.cost_m == pytest.approx(lost + 2.0 * float(np.sum(off ** 2)), abs=0.2)
     assert 2.0 * float(np.sum(off ** 2)) > 1.0                       # the offset was paid for ...
