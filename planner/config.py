@@ -201,6 +201,11 @@ class CostsConfig:
     improve_max_batches: int = field(int, "", low=1, high=100000,
                                      doc="primitive batches (primitive-cache misses) one improvement search may "
                                          "compute; it stops without a result when it needs more")
+    cycle_max_batches: int = field(int, "", low=0, high=100000,
+                                   doc="primitive batches one planning cycle may compute over its first search and "
+                                       "its improvement searches (0 = no shared bound): an improvement search may "
+                                       "compute what is left of it, at most improve_max_batches, and is skipped "
+                                       "when nothing is left; deterministic, like improve_max_batches")
     improve_time_max_s: float = field(float, "s", low=0.0, high=5.0,
                                       doc="wall-clock backstop (0 = off): an improvement search stops without a "
                                           "result once the cycle has planned for this long; keeps a cycle within "
@@ -340,6 +345,11 @@ class ClosedLoopConfig:
                                       "reproduce, so the controller must make up the difference")
     improve_searches: bool = field(bool, doc="tracked plans also run the improvement searches "
                                              "(costs.improve_weights); false = the first search only")
+    reference_fallback: bool = field(bool, doc="when no plan is found from the measured car's predicted "
+                                               "state, search again from the committed reference's state at "
+                                               "the switch (the controller is already steering the car back to "
+                                               "it) and commit that plan if it passes every check; false = keep "
+                                               "the committed reference, a failed cycle")
     friction_adaptation: bool = field(bool, doc="estimate the road's peak friction D from the measurements "
                                                 "(planner.friction) and plan on the surface of the estimate")
     friction_scale_step: float = field(float, "", positive=True, high=0.5,

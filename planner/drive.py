@@ -167,6 +167,10 @@ class DriveResult:
             would drive it on the nominal car (:meth:`ClosedLoopExecutor.realise`),
             left the road or went beyond the side-slip bound, so the
             committed one was kept (0 with perfect actuation).
+        reference_plans: closed loop: cycles that found no plan from the
+            measured car's predicted state and committed one searched from
+            the committed reference's state at the switch instead
+            (``closed_loop.reference_fallback``; not counted as failed).
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -198,6 +202,7 @@ class DriveResult:
     tracking: TrackingReport | None = None
     reason: str | None = None
     unrealised_plans: int = 0
+    reference_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
 
@@ -286,6 +291,9 @@ class DriveCounters:
         refine_fallbacks: refinements not committed, by reason.
         unrealised: closed loop: plans whose realisation left the road or
             went beyond the side-slip bound (not committed).
+        reference_roots: closed loop: cycles planned from the reference's
+            state after the measured state gave no plan (a failed cycle only
+            if that search fails too).
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -299,6 +307,7 @@ class DriveCounters:
     refined: int = 0
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
     unrealised: int = 0
+    reference_roots: int = 0
 
 
 @dataclasses.dataclass
@@ -428,9 +437,9 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     true_car = getattr(getattr(executor, "plant", None), "vehicle", None) if closed else None
     true_car = true_car if isinstance(true_car, Vehicle) else vehicle
 
-    def make_plan(state: State, t0: float, s_ref: float, cycle: int) -> Plan:
+    def make_plan(state: State, t0: float, s_ref: float, cycle: int, fallback: State | None = None) -> Plan:
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
-        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans)
+        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback)
 
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
@@ -461,7 +470,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         _report(progress, cycle, driven, s_start, goal_s, None)
         cycle += 1
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
-                road=road, vehicle=vehicle, beta_max_rad=planner.config.closed_loop.beta_max_rad)
+                road=road, vehicle=vehicle, beta_max_rad=planner.config.closed_loop.beta_max_rad,
+                reference_fallback=planner.config.closed_loop.reference_fallback)
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
@@ -489,11 +499,22 @@ def _start_progress(road: Road, start: State) -> float:
 
 
 def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s: float, s_ref_m: float,
-               cycle: int, keep_tree: bool, keep_plans: bool) -> Plan:
-    """One planning cycle, counted in ``counters``."""
+               cycle: int, keep_tree: bool, keep_plans: bool, fallback: State | None = None) -> Plan:
+    """One planning cycle, counted in ``counters``: a plan from ``state``,
+    or, if none is found there and a ``fallback`` root is given, from that
+    (the cycle's planning time is then both searches')."""
     p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
+    wall_ms = p.stats.wall_time_ms
+    if not p.feasible and fallback is not None:
+        q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
+        wall_ms += q.stats.wall_time_ms
+        if q.feasible:
+            counters.reference_roots += 1
+            log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from the reference's",
+                     cycle, t0_s)
+            p = q
     counters.replans += 1
-    counters.plan_time_ms.append(p.stats.wall_time_ms)
+    counters.plan_time_ms.append(wall_ms)
     if keep_plans:
         counters.plans.append(p)
     info = getattr(p, "refinement", None)
@@ -621,7 +642,7 @@ def _check_start_clear(road: Road, vehicle: Vehicle, start: State) -> None:
 
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
             n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
-            beta_max_rad: float) -> None:
+            beta_max_rad: float, reference_fallback: bool = False) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -639,8 +660,13 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     ``vehicle``'s footprint on ``road``) or whose |beta| exceeds
     ``beta_max_rad`` [rad], on the nominal car or on any stressed one
     (``closed_loop.stress_friction_share``), is not committed (counted in
-    ``counters.unrealised``). If no plan is found, or it is not committed,
-    the committed reference goes on, as with perfect actuation."""
+    ``counters.unrealised``). With ``reference_fallback``, a cycle that
+    finds no plan from the predicted state searches again from the
+    committed reference's own state at the switch (the controller is
+    already steering the car back to that reference), and that plan goes
+    through the same checks, its realisation from that state. If no plan is
+    found, or it is not committed, the committed reference goes on, as with
+    perfect actuation."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
@@ -649,7 +675,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
         p = make_plan(ref.start_at(i_pred), t_pred, s_pred, cycle)
     else:
         pred = State.from_arrays(closed_loop.predict(ref.inputs[ref.i_now:i_pred]), ref.inputs[i_pred])
-        p = make_plan(pred, t_pred, s_pred, cycle)
+        p = make_plan(pred, t_pred, s_pred, cycle, fallback=ref.start_at(i_pred) if reference_fallback else None)
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may
     # lead into a dead end sooner (the search can miss the old chain,
@@ -752,7 +778,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        kept_plans=counters.kept, unsafe_plans=counters.unsafe,
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
-                       unrealised_plans=counters.unrealised,
+                       unrealised_plans=counters.unrealised, reference_plans=counters.reference_roots,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 
@@ -788,9 +814,11 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
     (measured on BrandsHatch: the measured car at 30.02 m/s, just above the
     30 m/s top speed, had no child at all; 6 of 8 failed cycles); and,
     without ``closed_loop.improve_searches``, no improvement searches
-    (measured under ``lagged``: with them BrandsHatch left the road at
-    s = 1240 m after 4 failed cycles, where the first search alone
-    finishes)."""
+    (measured under ``lagged``: before the line guidance, with them
+    BrandsHatch left the road at s = 1240 m after 4 failed cycles; with
+    it and ``closed_loop.reference_fallback``, Oschersleben from
+    s0 = 1846 m left the road at s = 931 m; the first search alone
+    finishes both)."""
     prim, cl = config.primitives, config.closed_loop
     if not cl.improve_searches and config.costs.improve_weights:
         log.info("plans for the plant %s: the first search only (closed_loop.improve_searches false)", plant.name)

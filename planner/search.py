@@ -765,15 +765,19 @@ class Planner:
         self._search(run, s_root, state.psi_rad, costs.heuristic_weight)
         counts = [run.expanded, run.generated, run.evaluated]
         improved = 0
+        cycle_cap = costs.cycle_max_batches if costs.cycle_max_batches > 0 else math.inf
         for weight in costs.improve_weights:
             if run.goal_id is None:
+                break
+            batches_left = min(costs.improve_max_batches, cycle_cap - (lib.cache_misses - miss0))
+            if batches_left <= 0:
                 break
             g_best = nodes.g[run.goal_id]
             nodes_w = NodeStore(nodes.pose[0], nodes.start[0])
             run_w = _Search(nodes_w, keep_tree)
             run_w.open.push(-1, weight * h_root, 0.0, 0)
             self._search(run_w, s_root, state.psi_rad, weight, bound_g=g_best,
-                         max_batches=costs.improve_max_batches,
+                         max_batches=int(batches_left),
                          deadline=t_start + costs.improve_time_max_s if costs.improve_time_max_s > 0 else math.inf)
             counts = [c + n for c, n in zip(counts, (run_w.expanded, run_w.generated, run_w.evaluated))]
             if run_w.goal_id is not None and nodes_w.g[run_w.goal_id] < g_best:

@@ -74,6 +74,7 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   heuristic_weight: 1.5        # [-] >= 1; 1 = admissible A*, larger = greedier
   improve_weights: [1.2]       # [-] heuristic weights of improvement searches after the first (each must cost less to replace it; [] = none)
   improve_max_batches: 120     # [-] primitive batches one improvement search may compute before it gives up
+  cycle_max_batches: 0         # [-] batches one cycle may compute over the first and the improvement searches (an improvement gets what is left; 0 = no shared bound)
   improve_time_max_s: 0.0      # [s] wall-clock backstop (0 = off): improvement searches stop once the cycle has planned this long; makes laps machine-dependent
   augmentations_enabled: true  # false = plain search: the terms below off, weight 1, top-speed bound
   heuristic_envelope: true     # bound progress by an ESM corner-speed envelope (else accelerate to v_max)
@@ -130,7 +131,8 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)
   esm_moves: false             # tracked plans: the ESM family only holds the start's equilibrium (its moves are not trajectories of the model)
   stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
-  improve_searches: false       # tracked plans: the first search only (with the improvement searches BrandsHatch left the road under lagged)
+  improve_searches: false       # tracked plans: the first search only (with the improvement searches Oschersleben from s0 = 1846 m and, before the line guidance, BrandsHatch left the road under lagged)
+  reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured: Oschersleben from s0 = 1846 m then left the road)
   friction_adaptation: true     # tracked plans: estimate the road's peak friction D online and plan on that surface (planner/friction.py)
   friction_scale_step: 0.05     # [-] planning surfaces have D = nominal x a multiple of this
   friction_switch_threshold: 0.035  # [-] switch only when the estimate of D / nominal is further than this from the one planned on

@@ -1,5 +1,6 @@
 """The receding-horizon loop, the config loader and the CLI's error path."""
 import dataclasses
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -283,3 +284,49 @@ def test_a_car_that_spins_in_closed_loop_ends_the_drive_spin(planner):
     res = drive(planner, start_state(planner.road, 12.0), executor=ex)
     assert res.status == "spin" and not res.completed
     assert 2.0 <= res.trajectory.t_s[-1] <= 2.0 + planner.config.timing.replan_period_s + 1e-9
+
+
+class _OffsetPrediction(_SpinningPlant):
+    """A closed-loop executor whose car follows the plan exactly and whose
+    prediction is the committed reference's state at the switch, except
+    between ``t_from`` and ``t_to`` [s] (the switch's time), where it puts
+    the car 40 m to the side of the road, where no plan can start."""
+
+    def __init__(self, t_from, t_to):
+        super().__init__(math.inf)
+        self.t_from, self.t_to, self.t_last, self.ref = t_from, t_to, 0.0, None
+
+    def execute(self, t_s, states, inputs):
+        self.t_last = float(t_s[-1])
+        return super().execute(t_s, states, inputs)
+
+    def commit(self, t_s, states, inputs):
+        super().commit(t_s, states, inputs)
+        self.ref = (np.asarray(t_s), np.asarray(states))
+
+    def predict(self, inputs):
+        t_ref, x_ref = self.ref
+        t_switch = self.t_last + len(inputs) * 0.02
+        x = np.array(x_ref[int(np.argmin(np.abs(t_ref - t_switch)))], dtype=float)
+        if self.t_from <= t_switch <= self.t_to:
+            x[1] += 40.0                                     # StateIndex.Y: beside the road
+        return x
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallback):
+    """Closed loop: where the predicted state has no plan (here: beside the
+    road, for the four switches at 1.6-4.0 s), ``closed_loop.reference_fallback``
+    plans from the committed reference's state at the switch instead: each
+    of those cycles commits a plan (``reference_plans``), none fails, and the
+    lap finishes on the road. Without it those cycles fail and the
+    committed plan runs on."""
+    road = planner.road
+    cfg = planner.config.replace(closed_loop={"reference_fallback": fallback})
+    p = Planner(planner.manifold, road, planner.vehicle, planner.surface, cfg)
+    res = drive(p, start_state(road, 12.0), executor=_OffsetPrediction(1.5, 4.0))
+    if fallback:
+        assert res.failed_plans == 0 and res.reference_plans == 4
+        assert res.completed and res.on_road
+    else:
+        assert res.failed_plans == 4 and res.reference_plans == 0

@@ -288,6 +288,34 @@ def test_improvement_search_never_returns_a_costlier_plan(first_search_planner, 
     assert best.stats.nodes_expanded > first.stats.nodes_expanded      # the counts add both searches
 
 
+def test_cycle_batch_bound_leaves_the_improvement_what_the_first_search_did_not_use(setup):
+    """``costs.cycle_max_batches`` is shared: bounded at exactly the batches
+    the first search computed (cold caches, so the counts are the same every
+    run), nothing is left, the improvement search is skipped and the plan
+    is the first search's bit for bit; bounded at that plus
+    ``improve_max_batches`` the improvement has its whole budget, and the
+    plan is the unbounded planner's bit for bit (it improves from this
+    root)."""
+    veh, sur, m, cfg = setup
+    road = load_road("uturn")
+    base = {"improve_weights": (1.2,), "improve_max_batches": 120, "improve_time_max_s": 0.0,
+            "w_line_m_per_m2": 0.0}
+    st = start_state(road, 12.0)
+
+    def plan(**costs):
+        return Planner(m, road, veh, sur, cfg.replace(costs={**base, **costs})).plan(st)
+
+    first = plan(improve_weights=())
+    free = plan(cycle_max_batches=0)
+    assert free.stats.improved == 1 and first.stats.cache_misses > 0
+    tight = plan(cycle_max_batches=first.stats.cache_misses)
+    assert tight.stats.improved == 0 and tight.stats.cache_misses == first.stats.cache_misses
+    assert np.array_equal(tight.states, first.states) and np.array_equal(tight.inputs, first.inputs)
+    loose = plan(cycle_max_batches=first.stats.cache_misses + 120)
+    assert loose.stats.improved == 1 and loose.stats.cache_misses == free.stats.cache_misses
+    assert np.array_equal(loose.states, free.states) and np.array_equal(loose.inputs, free.inputs)
+
+
 def test_improvement_search_past_its_backstop_keeps_the_first_plan(setup, first_search_planner):
     """With a backstop already spent when the improvement would start, the
     plan is the first search's."""
