@@ -291,7 +291,7 @@ class DriveCounters:
         refine_fallbacks: refinements not committed, by reason.
         unrealised: closed loop: plans whose realisation left the road or
             went beyond the side-slip bound (not committed).
-        reference_roots: closed loop: cycles planned from the reference's
+        reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
     """
@@ -307,7 +307,7 @@ class DriveCounters:
     refined: int = 0
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
     unrealised: int = 0
-    reference_roots: int = 0
+    reference: int = 0
 
 
 @dataclasses.dataclass
@@ -509,7 +509,7 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
         q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
         wall_ms += q.stats.wall_time_ms
         if q.feasible:
-            counters.reference_roots += 1
+            counters.reference += 1
             log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from the reference's",
                      cycle, t0_s)
             p = q
@@ -778,7 +778,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        kept_plans=counters.kept, unsafe_plans=counters.unsafe,
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
-                       unrealised_plans=counters.unrealised, reference_plans=counters.reference_roots,
+                       unrealised_plans=counters.unrealised, reference_plans=counters.reference,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 
