@@ -326,14 +326,36 @@ def build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = N
         SolveError: no equilibrium within the vehicle's bounds on any radius.
     """
     settings = settings or BuildSettings()
+    where = (f"no equilibria within the bounds of vehicle '{vehicle.name}' on surface '{surface.name}' "
+             f"for |R| in [{settings.radius_min_m}, {settings.radius_max_m}] m")
+    v_cap = friction_speed_bound(vehicle, surface, settings.radius_max_m)
+    if v_cap is not None and v_cap < vehicle.v_min_mps:
+        raise SolveError(f"{where}: even the widest circle needs v <= sqrt(|D| g R_max) = {v_cap:.3g} m/s, "
+                         f"below v_min_mps = {vehicle.v_min_mps} m/s")
     eq: EquilibriumSet = solve_equilibria(vehicle, surface, settings, progress)
     if len(eq) == 0:
-        raise SolveError(
-            f"no equilibria within the bounds of vehicle '{vehicle.name}' on surface '{surface.name}' "
-            f"for |R| in [{settings.radius_min_m}, {settings.radius_max_m}] m")
+        raise SolveError(where)
     return Manifold(**{f: getattr(eq, f) for f in ARRAY_FIELDS}, vehicle=vehicle, surface=surface,
                     settings=settings, failures=tuple(eq.failures), stops=tuple(eq.stops),
                     folds=tuple(dataclasses.asdict(f) for f in eq.folds))
+
+
+def friction_speed_bound(vehicle: Vehicle, surface: Surface, radius_m: float) -> float | None:
+    """The fastest any steady circle of radius ``radius_m`` (m) can be driven,
+    m/s, from friction alone: ``sqrt(|D| g R)``, or ``None`` where the bound
+    does not hold.
+
+    A wheel's friction force is at most ``|D|`` times its load, and while
+    both axle loads stay positive they add up to ``m g``. A steady circle
+    needs a net force ``m v^2 / R`` (the model has no aerodynamic load), so
+    ``v^2 <= |D| g R``. The loads stay positive whenever the body-x force
+    ``|X| <= |D| m g`` cannot lift an axle, ``|D| < min(lf, lr) / h``; for
+    grippier surfaces ``None`` is returned.
+    """
+    D = abs(surface.D)
+    if D >= min(vehicle.lf_m, vehicle.lr_m) / vehicle.cog_height_m:
+        return None
+    return float(np.sqrt(D * vehicle.gravity_mps2 * abs(radius_m)))
 
 
 def load_or_build(vehicle: Vehicle, surface: Surface, settings: BuildSettings | None = None,

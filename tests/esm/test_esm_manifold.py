@@ -1,4 +1,6 @@
 """Equilibria, the manifold file and its maps, the longitudinal limits."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -97,3 +99,14 @@ def test_longitudinal_limits_match_hand_computation(vehicle, gravel):
     assert lim.accel_max_mps2 == pytest.approx(g * lf * mu_acc / (L - h * mu_acc), rel=1e-9)
     assert lim.brake_max_mps2 == pytest.approx(-g * lf * mu_brk / (L - h * mu_brk), rel=1e-9)
     assert lim.lam_accel == pytest.approx(1.5) and lim.lam_brake == pytest.approx(-0.5)
+
+
+def test_no_equilibrium_is_faster_than_the_friction_bound(vehicle, gravel, manifold):
+    from esm.manifold import friction_speed_bound
+    v_cap = np.array([friction_speed_bound(vehicle, gravel, R) for R in manifold.R_m])
+    # the bound holds everywhere, and the drift equilibria of the tightest circle come near it
+    assert np.all(manifold.v_mps <= v_cap)
+    tight = np.abs(manifold.R_m) == np.min(np.abs(manifold.R_m))
+    assert np.max(manifold.v_mps[tight] / v_cap[tight]) > 0.8
+    # on a surface grippy enough to lift an axle the bound is not claimed
+    assert friction_speed_bound(vehicle, dataclasses.replace(gravel, D=5.0), 10.0) is None
