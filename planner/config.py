@@ -350,6 +350,15 @@ class ClosedLoopConfig:
                                                "the switch (the controller is already steering the car back to "
                                                "it) and commit that plan if it passes every check; false = keep "
                                                "the committed reference, a failed cycle")
+    alternatives: int = field(int, "", low=0, high=16,
+                              doc="when a plan's realisation fails (off the road, or beyond beta_max_rad), resume "
+                                  "its search with the primitive where it failed blocked, and realise the next "
+                                  "plan found, up to this many times per cycle (0 = keep the committed reference)")
+    alternative_expansions: int = field(int, "", positive=True, high=100000,
+                                        doc="nodes one resumed search may close beyond those closed before")
+    alternatives_time_max_s: float = field(float, "s", positive=True, high=10.0,
+                                           doc="no alternative is searched once the cycle (searches and "
+                                               "realisations) has taken this long")
     friction_adaptation: bool = field(bool, doc="estimate the road's peak friction D from the measurements "
                                                 "(planner.friction) and plan on the surface of the estimate")
     friction_scale_step: float = field(float, "", positive=True, high=0.5,

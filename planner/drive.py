@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -98,12 +99,14 @@ class ClosedLoopExecutor(Executor, Protocol):
         """The committed reference from the current sample on (called at the
         start and whenever the drive commits a new plan)."""
 
-    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray):
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray,
+                nominal_ok: Callable[[np.ndarray], bool] | None = None):
         """A plan (times (n,), states (n, 6), inputs (n, 2)) as the controller
         would drive it on the nominal car: an object with its ``states`` (n,
         6) and applied ``inputs`` (n, 2), a reference the model reproduces,
         and ``stressed``, the states (n, 6) of the same drive on each of the
-        stressed cars it also tries (:class:`planner.tracking.Realisation`)."""
+        stressed cars it also tries (:class:`planner.tracking.Realisation`),
+        none when ``nominal_ok`` (given the nominal states) says False."""
 
     def measured_state(self) -> np.ndarray:
         """(6,) the state measured at the last sample driven."""
@@ -171,6 +174,10 @@ class DriveResult:
             measured car's predicted state and committed one searched from
             the committed reference's state at the switch instead
             (``closed_loop.reference_fallback``; not counted as failed).
+        alternative_plans: closed loop: cycles whose plan failed its
+            realisation and that committed an alternative from the same
+            search instead (``closed_loop.alternatives``; not counted as
+            unrealised).
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -203,6 +210,7 @@ class DriveResult:
     reason: str | None = None
     unrealised_plans: int = 0
     reference_plans: int = 0
+    alternative_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
 
@@ -289,8 +297,12 @@ class DriveCounters:
         lap_end_times_s: time of each crossing of the start line [s].
         refined: cycles whose plan was refined.
         refine_fallbacks: refinements not committed, by reason.
-        unrealised: closed loop: plans whose realisation left the road or
-            went beyond the side-slip bound (not committed).
+        unrealised: closed loop: cycles whose plan's realisation left the
+            road or went beyond the side-slip bound, and no alternative's
+            passed (nothing committed).
+        alternatives: closed loop: cycles that committed an alternative
+            (:meth:`planner.search.Planner.alternative`) after their plan's
+            realisation failed.
         reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
@@ -308,6 +320,7 @@ class DriveCounters:
     refine_fallbacks: dict = dataclasses.field(default_factory=dict)
     unrealised: int = 0
     reference: int = 0
+    alternatives: int = 0
 
 
 @dataclasses.dataclass
@@ -441,6 +454,16 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
         return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback)
 
+    cl_cfg = planner.config.closed_loop
+    resume = getattr(planner, "alternative", None)
+    make_alternative = None
+    if closed and cl_cfg.alternatives > 0 and resume is not None:
+        def make_alternative(fault_sample: int, deadline: float) -> Plan | None:
+            q = resume(fault_sample, cl_cfg.alternative_expansions, deadline)
+            if q is not None:
+                counters.plan_time_ms[-1] += q.stats.wall_time_ms
+            return q
+
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
         _report(progress, 0, driven, s_start, goal_s, "no_plan")
@@ -470,8 +493,9 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         _report(progress, cycle, driven, s_start, goal_s, None)
         cycle += 1
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
-                road=road, vehicle=vehicle, beta_max_rad=planner.config.closed_loop.beta_max_rad,
-                reference_fallback=planner.config.closed_loop.reference_fallback)
+                road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
+                reference_fallback=cl_cfg.reference_fallback, alternative=make_alternative,
+                alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s)
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
@@ -642,7 +666,9 @@ def _check_start_clear(road: Road, vehicle: Vehicle, start: State) -> None:
 
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
             n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
-            beta_max_rad: float, reference_fallback: bool = False) -> None:
+            beta_max_rad: float, reference_fallback: bool = False,
+            alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
+            alternatives_time_max_s: float = math.inf) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -666,7 +692,19 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     already steering the car back to that reference), and that plan goes
     through the same checks, its realisation from that state. If no plan is
     found, or it is not committed, the committed reference goes on, as with
-    perfect actuation."""
+    perfect actuation.
+
+    With ``alternative`` (``alternative(fault_sample, deadline)``, a
+    :meth:`planner.search.Planner.alternative`), a plan whose realisation
+    fails is followed by up to ``alternatives`` others from the same
+    search, each leaving the primitive where the last one failed, while the
+    cycle (its searches and realisations) has taken less than
+    ``alternatives_time_max_s`` [s]; the first whose realisation passes is
+    committed (``counters.alternatives``).
+
+    In closed loop a cycle's planning time (``counters.plan_time_ms``) is
+    its searches' and its realisations' (both must be done before the
+    switch)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
@@ -692,14 +730,37 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                  cycle, p.t_s[0])
     elif p.feasible:
         if closed_loop is not None:
-            real = closed_loop.realise(p.t_s, p.states, p.inputs)
-            p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
-            bad, why = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
-            if why is not None:
-                counters.unrealised += 1
-                log.info("cycle %d (t = %.2f s): the plan, as the controller would drive it, %s at %.2f s; "
-                         "kept the committed one", cycle, p.t_s[0], why, p.t_s[int(np.argmax(bad))])
-                return
+            t_cycle = time.perf_counter() - 1e-3 * counters.plan_time_ms[-1]
+            tries = 0
+            while True:
+                t_real = time.perf_counter()
+                s_plan = p.s_m
+
+                def nominal_ok(x: np.ndarray) -> bool:
+                    return bool(np.all(np.abs(x[:, StateIndex.BETA]) <= beta_max_rad)
+                                and np.all(_footprint_on_road(road, vehicle, x, s_plan)))
+
+                real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok)
+                p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
+                bad, why = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
+                counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_real)
+                if why is None:
+                    break
+                fault = int(np.argmax(bad))
+                log.info("cycle %d (t = %.2f s): the plan%s, as the controller would drive it, %s at %.2f s",
+                         cycle, p.t_s[0], f" (alternative {tries})" if tries else "", why, p.t_s[fault])
+                deadline = t_cycle + alternatives_time_max_s
+                q = (alternative(fault, deadline) if alternative is not None and tries < alternatives
+                     and time.perf_counter() < deadline else None)
+                tries += 1
+                if q is None or not q.feasible or not q.tail_safe or q.t_s[-1] + 1e-9 < ref.t_s[-1]:
+                    counters.unrealised += 1
+                    log.info("cycle %d: kept the committed one", cycle)
+                    return
+                p = q
+            if tries:
+                counters.alternatives += 1
+                log.info("cycle %d: committed alternative %d", cycle, tries)
         ref.commit(p, i_pred)
         if closed_loop is not None:
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
@@ -779,6 +840,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
+                       alternative_plans=counters.alternatives,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 

@@ -329,6 +329,11 @@ class FrictionAdaptingPlanner:
             self.scale, self.current = scale, self._planners[scale]
         return self.current.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
 
+    def alternative(self, fault_sample: int, max_expansions: int, deadline: float = float("inf")):
+        """The current planner's :meth:`planner.search.Planner.alternative`
+        (the last plan came from it)."""
+        return self.current.alternative(fault_sample, max_expansions, deadline)
+
 
 __all__ = ["FIT_STATES", "FrictionAdaptingPlanner", "FrictionEstimate", "FrictionEstimator", "FrictionSwitch",
            "SCALES", "SIGMA_FLOOR", "scaled_surface"]

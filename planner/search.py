@@ -355,6 +355,22 @@ class _Search:
         self.edges_x: list[np.ndarray] = []
         self.edges_y: list[np.ndarray] = []
         self.closed_ids: list[int] = []
+        #: The heuristic's weight and the cost bound [m] the search runs with.
+        self.weight, self.bound_g = 1.0, math.inf
+        #: Nodes whose subtrees the search no longer selects or expands
+        #: (:meth:`Planner.alternative`); empty in a first search.
+        self.blocked: set[int] = set()
+        #: Parents of the blocked nodes.
+        self.blocked_parents: set[int] = set()
+
+    def in_blocked_subtree(self, nid: int) -> bool:
+        """True if node ``nid`` or one of its ancestors is blocked."""
+        parent = self.nodes.parent
+        while nid >= 0:
+            if nid in self.blocked:
+                return True
+            nid = parent[nid]
+        return False
 
     @property
     def chosen(self) -> int:
@@ -399,6 +415,21 @@ class _Search:
             closed_x_m=np.array([p[0] for p in poses]),
             closed_y_m=np.array([p[1] for p in poses]),
             closed_psi_rad=np.array([p[2] for p in poses]))
+
+
+@dataclasses.dataclass
+class _Resumable:
+    """What :meth:`Planner.alternative` needs to resume the last search:
+    the search, its root (state, time [s], progress [m]), the chain of node
+    ids of the plan it last returned, its heuristic weight and cost bound [m]."""
+
+    run: _Search
+    root: State
+    t0_s: float
+    s_root: float
+    chain: list[int]
+    weight: float
+    bound_g: float
 
 
 class Planner:
@@ -495,6 +526,9 @@ class Planner:
                                if road.obstacles and self.active_costs.prune_obstacles else None)
         #: The horizon NLP that refines each searched plan (None with ``refine.enabled`` false).
         self.refiner = HorizonRefiner(vehicle, surface, config, compiled=compiled) if config.refine.enabled else None
+        #: The last search, for :meth:`alternative` (None before the first
+        #: plan and when the last search reached no horizon node).
+        self._last: _Resumable | None = None
 
     # ------------------------------------------------------------ costs
 
@@ -761,6 +795,7 @@ class Planner:
         costs = self.active_costs
         h_root = float(self.heuristic_m(s_root, state.v_mps, 0))
         run = _Search(nodes, keep_tree)
+        run.weight = costs.heuristic_weight
         run.open.push(-1, costs.heuristic_weight * h_root, 0.0, 0)
         self._search(run, s_root, state.psi_rad, costs.heuristic_weight)
         counts = [run.expanded, run.generated, run.evaluated]
@@ -775,6 +810,7 @@ class Planner:
             g_best = nodes.g[run.goal_id]
             nodes_w = NodeStore(nodes.pose[0], nodes.start[0])
             run_w = _Search(nodes_w, keep_tree)
+            run_w.weight, run_w.bound_g = weight, g_best
             run_w.open.push(-1, weight * h_root, 0.0, 0)
             self._search(run_w, s_root, state.psi_rad, weight, bound_g=g_best,
                          max_batches=int(batches_left),
@@ -789,12 +825,9 @@ class Planner:
             # no safe horizon node was found: is the best partial plan safe?
             plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
                                                                          nodes.start[chain[-1]]))
-        if self.refiner is not None and plan.depth == self.config.timing.horizon_primitives and plan.tail_safe:
-            searched_s = time.perf_counter() - t_start
-            if searched_s > self.config.refine.search_time_max_s:
-                plan = dataclasses.replace(plan, refinement=RefineOutcome("late", "", 0, 0.0, math.nan))
-            else:
-                plan = self._refined(plan)
+        self._last = (_Resumable(run, state, t0_s, s_root, chain, weight=run.weight, bound_g=run.bound_g)
+                      if run.goal_id is not None else None)
+        plan = self._maybe_refined(plan, t_start)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
         stats = PlanStats(*counts, 1e3 * (time.perf_counter() - t_start), len(chain), run.stop,
                           lib.cache_hits - hits0, lib.cache_misses - miss0, improved,
@@ -802,6 +835,68 @@ class Planner:
         log.debug("plan: depth %d, %s, %d expanded, %d evaluated, %d dead-end goals, %.1f ms", len(chain),
                   run.stop, run.expanded, run.evaluated, run.dead_ends, stats.wall_time_ms)
         return dataclasses.replace(plan, tree=tree, stats=stats)
+
+    def _maybe_refined(self, plan: Plan, t_start: float) -> Plan:
+        """``plan`` refined when the refinement is on, the plan reaches the
+        horizon with a safe tail and the search (since ``t_start``,
+        ``time.perf_counter()`` [s]) left time for it."""
+        if self.refiner is not None and plan.depth == self.config.timing.horizon_primitives and plan.tail_safe:
+            if time.perf_counter() - t_start > self.config.refine.search_time_max_s:
+                return dataclasses.replace(plan, refinement=RefineOutcome("late", "", 0, 0.0, math.nan))
+            return self._refined(plan)
+        return plan
+
+    def alternative(self, fault_sample: int, max_expansions: int, deadline: float = math.inf) -> Plan | None:
+        """The next plan of the last search, one that leaves the primitive
+        the fault lies in: the search of the last :meth:`plan` (or of the
+        last call of this method) resumes with the subtree of the node that
+        ends that primitive of its last plan blocked (or, when a sibling of
+        that node was blocked before, of the primitive before, and so on:
+        the fault then lies in the state the earlier primitives left), until it selects
+        another horizon node (with the same look-ahead and fail-safe
+        checks), has closed ``max_expansions`` more nodes or reaches
+        ``deadline`` (``time.perf_counter()`` [s]).
+
+        A closed-loop drive calls this when the controller, driving a plan
+        on the nominal car, takes it off the road or beyond the side-slip
+        bound (``fault_sample``: the first sample of the plan where it
+        does, counted from its root): the search's next best plan is
+        usually the same up to the primitive before.
+
+        Returns:
+            The plan (its ``stats`` count this resumption alone), or None
+            when the last search reached no horizon node, or the resumed
+            one found none.
+        """
+        last = self._last
+        if last is None or not last.chain:
+            return None
+        t_start = time.perf_counter()
+        lib, run = self.library, last.run
+        hits0, miss0 = lib.cache_hits, lib.cache_misses
+        counts0 = (run.expanded, run.generated, run.evaluated)
+        M = self.config.timing.steps_per_primitive
+        j = min(max(int(fault_sample) - 1, 0) // M, len(last.chain) - 1)
+        # A fault again in a primitive whose sibling was blocked before lies
+        # in the state the primitives before it left: block one level up.
+        parent = run.nodes.parent
+        while j > 0 and parent[last.chain[j]] in run.blocked_parents:
+            j -= 1
+        run.blocked.add(last.chain[j])
+        run.blocked_parents.add(parent[last.chain[j]])
+        run.goal_id, run.stop = None, "open_empty"
+        self._search(run, last.s_root, last.root.psi_rad, last.weight, bound_g=last.bound_g,
+                     deadline=deadline, budget=run.expanded + max_expansions)
+        if run.goal_id is None:
+            self._last = None
+            return None
+        last.chain = run.nodes.path_to(run.goal_id)
+        plan = self._assemble(last.root, last.t0_s, last.s_root, last.chain, run.nodes)
+        plan = self._maybe_refined(plan, t_start)
+        counts = [n - c for n, c in zip((run.expanded, run.generated, run.evaluated), counts0)]
+        stats = PlanStats(*counts, 1e3 * (time.perf_counter() - t_start), len(last.chain), run.stop,
+                          lib.cache_hits - hits0, lib.cache_misses - miss0, 0, float(run.nodes.g[run.goal_id]))
+        return dataclasses.replace(plan, stats=stats)
 
     def _refined(self, plan: Plan) -> Plan:
         """The searched ``plan`` refined (:mod:`planner.refine`) if the
@@ -847,7 +942,8 @@ class Planner:
         return float(self.road.wrap_s(float(s[0])))
 
     def _search(self, run: _Search, s_root: float, psi_root: float, weight: float,
-                bound_g: float = math.inf, max_batches: int | None = None, deadline: float = math.inf) -> None:
+                bound_g: float = math.inf, max_batches: int | None = None, deadline: float = math.inf,
+                budget: int | None = None) -> None:
         """The A* loop: close the cheapest open node, expand it, until a
         horizon node is selected, OPEN is empty or the budget is spent.
 
@@ -856,8 +952,11 @@ class Planner:
         heuristic (unweighted) is not below it cannot lead to a cheaper one
         and is dropped. ``max_batches``: stop (``batches``) once the search
         has computed this many primitive batches (cache misses).
-        ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s]."""
-        k_hor, budget = self.config.timing.horizon_primitives, self.config.timing.max_expansions
+        ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s].
+        ``budget``: stop (``budget``) when ``run.expanded`` reaches it
+        (default ``timing.max_expansions``)."""
+        k_hor = self.config.timing.horizon_primitives
+        budget = self.config.timing.max_expansions if budget is None else budget
         prune_env = self.envelope_bound if self.active_costs.prune_overspeed else None
         use_terminal = terminal_terms_on(self.active_terminal)
         nodes = run.nodes
@@ -876,6 +975,8 @@ class Planner:
             cell, nid, _ = run.open.pop()
             if cell in run.closed:
                 continue
+            if run.blocked and run.in_blocked_subtree(nid):
+                continue                                # resumed search: a subtree already rejected
             run.closed.add(cell)
             if nodes.depth[nid] >= k_hor:
                 if (self.active_terminal.goal_lookahead

@@ -67,6 +67,7 @@ import logging
 import math
 import time
 from collections import deque
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -570,7 +571,8 @@ class TrackingExecutor:
             acting = through_dead_time(pending, c)
         return xs, us
 
-    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray) -> Realisation:
+    def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray,
+                nominal_ok: Callable[[np.ndarray], bool] | None = None) -> Realisation:
         """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
         car would drive it under this controller: from the plan's first
         state, the nominal model with the plant's known actuators (lags, rate
@@ -583,7 +585,9 @@ class TrackingExecutor:
         peak friction is that share lower and higher (the
         :class:`Realisation`'s ``stressed``): a plan only the exact model
         can follow (a flip at 24 m/s on a knife's edge) falls apart there.
-        The cost is one LQR design and N steps per car."""
+        The stressed cars are not driven when ``nominal_ok``, given the
+        nominal car's states (N, 6), returns False (the plan is rejected
+        anyway). The cost is one LQR design and N steps per car."""
         gains = self.controller.design(t_s, states, inputs)
         _, w = self.controller.reference(inputs)
         n = len(t_s)
@@ -591,11 +595,13 @@ class TrackingExecutor:
         delayed = [w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1)]
         xs, us = self._rollout(gains, x, a, deque(c.copy() for c in delayed), w[0].copy(), 0, n - 1)
         stressed = []
-        for step in self._stress_steps:
+        nominal = np.vstack([x[None, :], xs])
+        skip = nominal_ok is not None and self._stress_steps and not nominal_ok(nominal)
+        for step in () if skip else self._stress_steps:
             xv, _ = self._rollout(gains, x.copy(), a.copy(), deque(c.copy() for c in delayed), w[0].copy(), 0,
                                   n - 1, step=step)
             stressed.append(np.vstack([x[None, :], xv]))
-        return Realisation(np.vstack([x[None, :], xs]), np.vstack([a[None, :], us]), tuple(stressed))
+        return Realisation(nominal, np.vstack([a[None, :], us]), tuple(stressed))
 
     def friction_summary(self) -> dict | None:
         """The friction estimate (None without an estimator): ``D_scale_estimate``

@@ -38,13 +38,15 @@ COLUMNS = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", 
 #: then, for a closed loop with the friction estimate
 #: (``closed_loop.friction_adaptation``), the estimate of D over the
 #: nominal D at the drive's end [-] and the D scale planned on then [-];
-#: last, for a closed loop, the cycles planned from the committed
-#: reference's state because the measured one gave no plan [-].
+#: then, for a closed loop, the cycles planned from the committed
+#: reference's state because the measured one gave no plan [-]; last, the
+#: cycles that committed an alternative from the same search after their
+#: plan's realisation failed (``closed_loop.alternatives``) [-].
 EXTRA_COLUMNS = ("s0_nominal_m", "surface_D", "unsafe_plans", "replans", "on_road", "ocp_status",
                  "ocp_iterations", "drive_wall_s", "ocp_wall_s", "refined_plans", "refine_fallbacks",
                  "plant", "reason", "end_s_m", "lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad",
                  "beta_error_rms_rad", "saturation_share", "unrealised_plans", "obstacles",
-                 "D_scale_estimate", "D_scale_planned", "reference_plans")
+                 "D_scale_estimate", "D_scale_planned", "reference_plans", "alternative_plans")
 ALL_COLUMNS = COLUMNS + EXTRA_COLUMNS
 #: The plant of a stored row without one: a ``results.csv`` from before the
 #: ``plant`` column was driven with perfect actuation.
@@ -315,7 +317,7 @@ def _plant_sections(rows: Sequence[Mapping[str, str]]) -> list[str]:
                "Closed-loop drives: errors of the driven car from its committed reference, in the reference's "
                "path frame.", "",
                "| track | plant | config | s0 (m) | status | lateral RMS / max (m) | heading RMS (rad) | "
-               "beta RMS (rad) | saturated | unrealised plans | failed / from the reference | "
+               "beta RMS (rad) | saturated | unrealised / alternative plans | failed / from the reference | "
                "D estimate / planned (x nominal) |",
                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in tracked:
@@ -323,7 +325,8 @@ def _plant_sections(rows: Sequence[Mapping[str, str]]) -> list[str]:
                       f"{r['status']} | {_fmt(number(r['lateral_error_rms_m']))} / "
                       f"{_fmt(number(r['lateral_error_max_m']))} | {_fmt(number(r['heading_error_rms_rad']), '.4f')} | "
                       f"{_fmt(number(r['beta_error_rms_rad']), '.4f')} | {_fmt(number(r['saturation_share']), '.3f')} | "
-                      f"{r.get('unrealised_plans') or '–'} | {r.get('failed_plans') or '–'} / "
+                      f"{r.get('unrealised_plans') or '–'} / {r.get('alternative_plans') or '–'} | "
+                      f"{r.get('failed_plans') or '–'} / "
                       f"{r.get('reference_plans') or '–'} | {_fmt(number(r.get('D_scale_estimate')), '.3f')} / "
                       f"{_fmt(number(r.get('D_scale_planned')), '.2f')} |")
     return md

@@ -427,14 +427,16 @@ TRACKING_COLUMNS = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error
 
 
 def _tracking_columns(res: Any) -> dict[str, Any]:
-    """The :data:`TRACKING_COLUMNS`, ``unrealised_plans`` and ``reference_plans`` of a drive, and
+    """The :data:`TRACKING_COLUMNS`, ``unrealised_plans``, ``reference_plans`` and
+    ``alternative_plans`` of a drive, and
     with a friction estimate ``D_scale_estimate`` and ``D_scale_planned``
     (none with perfect actuation: the cells stay empty)."""
     if res.tracking is None:
         return {}
     summary = res.tracking.summary()
     out = {k: float(summary[k]) for k in TRACKING_COLUMNS} | {"unrealised_plans": int(res.unrealised_plans),
-                                                               "reference_plans": int(res.reference_plans)}
+                                                               "reference_plans": int(res.reference_plans),
+                                                               "alternative_plans": int(res.alternative_plans)}
     friction = res.tracking.friction
     if friction is not None:
         out |= {"D_scale_estimate": float(friction["D_scale_estimate"]),

@@ -133,6 +133,9 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
   improve_searches: false       # tracked plans: the first search only (with the improvement searches Oschersleben from s0 = 1846 m and, before the line guidance, BrandsHatch left the road under lagged)
   reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured: Oschersleben from s0 = 1846 m then left the road)
+  alternatives: 0               # tracked plans: a plan the controller would take off the road or past beta_max_rad -> resume its search without the failing primitive, up to this many plans (0 = keep the committed one)
+  alternative_expansions: 300   # [-] nodes a resumed search may close
+  alternatives_time_max_s: 0.4  # [s] no further alternative once the cycle has taken this long
   friction_adaptation: true     # tracked plans: estimate the road's peak friction D online and plan on that surface (planner/friction.py)
   friction_scale_step: 0.05     # [-] planning surfaces have D = nominal x a multiple of this
   friction_switch_threshold: 0.035  # [-] switch only when the estimate of D / nominal is further than this from the one planned on

@@ -263,7 +263,7 @@ class _SpinningPlant:
     def predict(self, inputs):
         return self.x
 
-    def realise(self, t_s, states, inputs):
+    def realise(self, t_s, states, inputs, nominal_ok=None):
         from planner.tracking import Realisation
 
         return Realisation(states, inputs)
@@ -330,3 +330,48 @@ def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallb
         assert res.completed and res.on_road
     else:
         assert res.failed_plans == 4 and res.reference_plans == 0
+
+
+class _PickyRealisation(_OffsetPrediction):
+    """A closed-loop executor whose car follows the plan exactly (predicted
+    as the committed reference's state at the switch), and whose
+    realisation (taking ``delay_s`` [s]) puts the first plan of each cycle
+    whose root lies in [``t_from``, ``t_to``] [s] beyond the side-slip bound
+    at the middle of its fifth primitive; any other plan passes."""
+
+    def __init__(self, t_from, t_to, delay_s):
+        super().__init__(math.inf, math.inf)
+        self.fault_from, self.fault_to, self.delay_s, self.roots, self.faulted = t_from, t_to, delay_s, set(), 0
+
+    def realise(self, t_s, states, inputs, nominal_ok=None):
+        import time
+
+        from planner.tracking import Realisation
+
+        time.sleep(self.delay_s)
+        t0 = round(float(t_s[0]), 6)
+        x = np.array(states, dtype=float)
+        if self.fault_from <= t0 <= self.fault_to and t0 not in self.roots:
+            self.roots.add(t0)
+            x[4 * 40 + 20, 4] = 1.5                          # StateIndex.BETA, past closed_loop.beta_max_rad
+            self.faulted += 1
+        return Realisation(x, inputs)
+
+
+@pytest.mark.parametrize("alternatives", [0, 2])
+def test_a_plan_that_fails_its_realisation_gives_way_to_an_alternative(planner, alternatives):
+    """Closed loop: a plan whose realisation fails is not committed; with
+    ``closed_loop.alternatives`` the cycle resumes its search and commits
+    the next plan, whose realisation passes (``alternative_plans``). A
+    cycle's planning time includes its realisations."""
+    road = planner.road
+    cfg = planner.config.replace(closed_loop={"alternatives": alternatives, "alternatives_time_max_s": 5.0})
+    p = Planner(planner.manifold, road, planner.vehicle, planner.surface, cfg)
+    ex = _PickyRealisation(1.5, 4.0, 0.03)
+    res = drive(p, start_state(road, 12.0), executor=ex)
+    assert res.completed and res.on_road and ex.faulted == 4
+    if alternatives:
+        assert res.alternative_plans == 4 and res.unrealised_plans == 0
+    else:
+        assert res.alternative_plans == 0 and res.unrealised_plans == 4
+    assert np.all(res.plan_time_ms[1:] >= 30.0)                 # every replanning cycle realised a plan

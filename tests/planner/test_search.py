@@ -326,3 +326,31 @@ def test_improvement_search_past_its_backstop_keeps_the_first_plan(setup, first_
     a, b = first_search_planner.plan(st), late.plan(st)
     assert b.stats.improved == 0
     assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
+
+
+def test_an_alternative_leaves_the_failing_primitive_then_the_one_before(setup):
+    veh, sur, m, cfg = setup
+    planner = Planner(m, load_road("uturn"), veh, sur, cfg)
+    assert planner.alternative(100, 300) is None                 # no search yet
+    first = planner.plan(start_state(planner.road, 12.0))
+    M, k = cfg.timing.steps_per_primitive, cfg.timing.horizon_primitives
+    assert first.depth == k and first.tail_safe
+
+    def boundaries(p):
+        return [tuple(np.round(p.node_states[i], 9)) for i in range(p.depth + 1)]
+
+    fault = 4 * M + M // 2                                       # a sample inside the fifth primitive
+    alt = planner.alternative(fault, 300)
+    assert alt is not None and alt.depth == k and alt.tail_safe
+    # the same first four primitives, another fifth
+    assert boundaries(alt)[:5] == boundaries(first)[:5] and boundaries(alt)[5] != boundaries(first)[5]
+    np.testing.assert_array_equal(alt.states[:4 * M + 1], first.states[:4 * M + 1])
+    assert alt.stats.nodes_expanded <= 300 and math.isfinite(alt.stats.cost_m)
+    X, Y, P = alt.state(S.X), alt.state(S.Y), alt.state(S.PSI)
+    assert np.all(planner.road.footprint_on_road(X, Y, P, veh.length_m, veh.width_m, s_hint=alt.s_m))
+    # a fault in the same primitive again: the fourth primitive changes
+    again = planner.alternative(fault, 300)
+    assert again is not None and again.depth == k
+    assert boundaries(again)[:4] == boundaries(first)[:4] and boundaries(again)[4] != boundaries(first)[4]
+    # a fresh plan from the same root is the first plan again, bit for bit
+    np.testing.assert_array_equal(planner.plan(start_state(planner.road, 12.0)).states, first.states)
