@@ -1,8 +1,9 @@
 """Closed-loop benchmark: drives each track once with the ideal plant and
 ``--runs`` times with a given plant (default ``lagged``), and prints the
-status, the lap and its ratio to the ideal lap, the tracking errors, and
-the control step's p50 / p99 and the Riccati design time per plan (medians
-over the runs; wall-clock times, so run it on a quiet machine).
+status, the lap and its ratio to the ideal lap, the tracking errors, the
+control step's p50 / p99, the Riccati design time per plan and the planning
+cycle's time (its searches and realisations; medians over the runs;
+wall-clock times, so run it on a quiet machine).
 
     .venv/bin/python bench/bench_tracking.py [--runs N] [--tracks uturn ...] [--plant NAME|FILE]
 """
@@ -31,7 +32,8 @@ def main() -> None:
         runs = [drive_scenario(track, v0, config_path=args.config, plant=args.plant) for _ in range(args.runs)]
         last = runs[-1]
         tk = [r.tracking.summary() for r in runs if r.tracking is not None]
-        med = {k: float(np.median([t[k] for t in tk])) for k in tk[0]} if tk else {}
+        med = ({k: float(np.median([t[k] for t in tk])) for k, v in tk[0].items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool)} if tk else {})
         lap = last.finish_time_s
         ratio = f"{lap / ideal.finish_time_s:.3f}" if lap is not None and ideal.finish_time_s else "-"
         print(f"{Path(track).stem:>14}: {args.plant} {last.status}"
@@ -43,6 +45,11 @@ def main() -> None:
             print(f"{'':>16}control step p50 {med['control_step_ms_p50']:.2f} ms, p99 {med['control_step_ms_p99']:.2f} ms;"
                   f" Riccati per plan median {med['riccati_ms_median']:.0f} ms, max {med['riccati_ms_max']:.0f} ms"
                   f" (medians of {len(tk)} runs)")
+            cyc = [np.asarray(r.plan_time_ms) for r in runs]
+            print(f"{'':>16}planning cycle (searches and realisations) median "
+                  f"{np.median([np.median(c) for c in cyc]):.0f} ms, p95 "
+                  f"{np.median([np.percentile(c, 95) for c in cyc]):.0f} ms, max "
+                  f"{np.median([np.max(c) for c in cyc]):.0f} ms (medians of {len(cyc)} runs; T_rep 800 ms)")
 
 
 if __name__ == "__main__":

@@ -178,6 +178,10 @@ class DriveResult:
             realisation and that committed an alternative from the same
             search instead (``closed_loop.alternatives``; not counted as
             unrealised).
+        stress_waived_plans: closed loop: cycles that committed a plan
+            whose realisation failed only on a stressed car
+            (``closed_loop.stress_friction_share``), because the committed
+            plan ended before the next switch (not counted as unrealised).
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -211,6 +215,7 @@ class DriveResult:
     unrealised_plans: int = 0
     reference_plans: int = 0
     alternative_plans: int = 0
+    stress_waived_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
 
@@ -303,6 +308,9 @@ class DriveCounters:
         alternatives: closed loop: cycles that committed an alternative
             (:meth:`planner.search.Planner.alternative`) after their plan's
             realisation failed.
+        stress_waived: closed loop: cycles that committed a plan whose
+            realisation failed on a stressed car only, because the committed
+            plan ended before the next switch.
         reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
@@ -321,6 +329,7 @@ class DriveCounters:
     unrealised: int = 0
     reference: int = 0
     alternatives: int = 0
+    stress_waived: int = 0
 
 
 @dataclasses.dataclass
@@ -731,7 +740,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     elif p.feasible:
         if closed_loop is not None:
             t_cycle = time.perf_counter() - 1e-3 * counters.plan_time_ms[-1]
-            tries = 0
+            tries, waived0 = 0, counters.stress_waived
             while True:
                 t_real = time.perf_counter()
                 s_plan = p.s_m
@@ -754,11 +763,20 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                      and time.perf_counter() < deadline else None)
                 tries += 1
                 if q is None or not q.feasible or not q.tail_safe or q.t_s[-1] + 1e-9 < ref.t_s[-1]:
+                    if ref.last - ref.i_now <= n_rep_next and nominal_ok(p.states):
+                        # The committed plan ends before the next cycle could
+                        # replace it; a plan the nominal car drives on the road
+                        # within the side-slip bound (only a stressed car does
+                        # not) is better than none.
+                        counters.stress_waived += 1
+                        log.info("cycle %d: the committed plan ends before the next switch; committed the plan "
+                                 "the nominal car drives within the bounds", cycle)
+                        break
                     counters.unrealised += 1
                     log.info("cycle %d: kept the committed one", cycle)
                     return
                 p = q
-            if tries:
+            if tries and counters.stress_waived == waived0:
                 counters.alternatives += 1
                 log.info("cycle %d: committed alternative %d", cycle, tries)
         ref.commit(p, i_pred)
@@ -840,7 +858,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        family_share=_shares(counters.family_steps), refined_plans=counters.refined,
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
-                       alternative_plans=counters.alternatives,
+                       alternative_plans=counters.alternatives, stress_waived_plans=counters.stress_waived,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 

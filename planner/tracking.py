@@ -67,7 +67,7 @@ import logging
 import math
 import time
 from collections import deque
-from typing import Callable
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
@@ -167,6 +167,32 @@ def path_frame_errors(states: np.ndarray, ref_states: np.ndarray) -> dict[str, n
             "speed_mps": states[:, S.V] - ref_states[:, S.V],
             "beta_rad": states[:, S.BETA] - ref_states[:, S.BETA],
             "yaw_rate_radps": states[:, S.R] - ref_states[:, S.R]}
+
+
+def casadi_actuator_response(a0: Any, target: Any, t_s: np.ndarray, tau_s: np.ndarray,
+                             rate_max: np.ndarray) -> Any:
+    """:func:`planner.plant.actuator_response` in CasADi: the applied inputs
+    (2 x len(t_s)) at the times ``t_s`` [s] (numbers) after the command
+    ``target`` (2, symbolic) started to act on actuators at ``a0`` (2,
+    symbolic); ``tau_s`` [s] and ``rate_max`` [1/s] are numbers per input."""
+    rows = []
+    for i in range(N_INPUTS):
+        tau, rate = float(tau_s[i]), float(rate_max[i])
+        gap = target[i] - a0[i]
+        sign, size = ca.sign(gap), ca.fabs(gap)
+        finite = math.isfinite(rate)
+        knee = rate * tau if finite else math.inf
+        t_ramp = ca.if_else(size > knee, (size - knee) / rate, 0.0) if finite else 0.0
+        free_gap = ca.fmin(size, knee) if finite else size
+        cols = []
+        for t in np.asarray(t_s, dtype=float):
+            ramp = a0[i] + sign * (ca.fmin(rate * t, size) if finite else size)
+            decay = ca.exp(-ca.fmax(t - t_ramp, 0.0) / tau) if tau > 0 else 0.0
+            lagged = target[i] - sign * free_gap * decay
+            out = ca.if_else(t < t_ramp, ramp, lagged) if finite else lagged
+            cols.append(ca.if_else(size == 0.0, a0[i], out))
+        rows.append(ca.horzcat(*cols))
+    return ca.vertcat(*rows)
 
 
 def _lag_factors(tau_s: np.ndarray, step_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -440,6 +466,7 @@ class TrackingExecutor:
         self._stress_steps = tuple(
             plant_step_function(self.vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
                                 MODEL_SUBSTEPS) for f in self.stress_friction)
+        self._rollouts: dict[tuple[int, int], ca.Function] = {}
 
     # --------------------------------------------------------------- helpers
     def _index(self, t: float) -> int:
@@ -571,6 +598,56 @@ class TrackingExecutor:
             acting = through_dead_time(pending, c)
         return xs, us
 
+    def _closed_loop_step(self, step: ca.Function) -> ca.Function:
+        """CasADi function of one step of :meth:`_rollout` on the car of
+        ``step``: ``(x, a, pending, acting, z_ref, c_ff, K) -> (x1, a1,
+        pending1, acting1)``, with the dead-time buffer ``pending`` (2 d,
+        oldest first), the reference's augmented state ``z_ref`` (nz) and
+        feedforward ``c_ff`` (2) of the sample after the step and its gain
+        ``K`` (2 nz, column-major)."""
+        ctl = self.controller
+        d, nz = ctl.delay, ctl.nz
+        x = ca.SX.sym("x", N_STATES)
+        a = ca.SX.sym("a", N_INPUTS)
+        pend = ca.SX.sym("pending", N_INPUTS * d)
+        acting = ca.SX.sym("acting", N_INPUTS)
+        z_ref = ca.SX.sym("z_ref", nz)
+        c_ff = ca.SX.sym("c_ff", N_INPUTS)
+        K = ca.SX.sym("K", N_INPUTS * nz)
+        U = casadi_actuator_response(a, acting, self._model_t, self.sim.tau, self.sim.rate)
+        x1 = step(x, U)
+        a1 = U[:, -1]
+        e = ca.vertcat(x1, a1, pend) - z_ref
+        two_pi = 2.0 * math.pi
+        e[StateIndex.PSI] = e[StateIndex.PSI] - two_pi * ca.floor((e[StateIndex.PSI] + math.pi) / two_pi)
+        c = ca.fmin(ca.fmax(c_ff - ca.mtimes(ca.reshape(K, N_INPUTS, nz), e), ctl.u_lo), ctl.u_hi)
+        if d:
+            acting1, pend1 = pend[:N_INPUTS], ca.vertcat(pend[N_INPUTS:], c)
+        else:
+            acting1, pend1 = c, pend
+        return ca.Function("closed_loop_step", [x, a, pend, acting, z_ref, c_ff, K], [x1, a1, pend1, acting1])
+
+    def _rollout_function(self, car: int, n: int) -> ca.Function:
+        """:meth:`_closed_loop_step` of car ``car`` (0 nominal, then the
+        stressed cars) accumulated over ``n`` steps (cached)."""
+        key = (car, n)
+        if key not in self._rollouts:
+            step = self._nominal_step if car == 0 else self._stress_steps[car - 1]
+            self._rollouts[key] = self._closed_loop_step(step).mapaccum("closed_loop_rollout", n, [0, 1, 2, 3],
+                                                                         [0, 1, 2, 3])
+        return self._rollouts[key]
+
+    def _rollout_casadi(self, gains: TrackingGains, x: np.ndarray, a: np.ndarray, pending: list, acting: np.ndarray,
+                        n: int, car: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_rollout` from the reference's first sample (``k0 = 0``)
+        in one CasADi call: the same steps, the same answers to rounding."""
+        n_ref = len(gains.t_s)
+        k = np.minimum(np.arange(1, n + 1), n_ref - 1)
+        K = gains.K[k].transpose(0, 2, 1).reshape(n, -1).T           # column-major per step
+        pend0 = np.concatenate(pending) if pending else np.zeros(0)
+        xs, us, _, _ = self._rollout_function(car, n)(x, a, pend0, acting, gains.z_ref[k].T, gains.c_ff[k].T, K)
+        return np.asarray(xs).T, np.asarray(us).T
+
     def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray,
                 nominal_ok: Callable[[np.ndarray], bool] | None = None) -> Realisation:
         """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
@@ -593,13 +670,14 @@ class TrackingExecutor:
         n = len(t_s)
         x, a = np.asarray(states[0], dtype=float).copy(), np.asarray(inputs[0], dtype=float).copy()
         delayed = [w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1)]
-        xs, us = self._rollout(gains, x, a, deque(c.copy() for c in delayed), w[0].copy(), 0, n - 1)
+        if n < 2:
+            return Realisation(x[None, :], a[None, :], tuple(x[None, :] for _ in self._stress_steps))
+        xs, us = self._rollout_casadi(gains, x, a, delayed, w[0], n - 1)
         stressed = []
         nominal = np.vstack([x[None, :], xs])
         skip = nominal_ok is not None and self._stress_steps and not nominal_ok(nominal)
-        for step in () if skip else self._stress_steps:
-            xv, _ = self._rollout(gains, x.copy(), a.copy(), deque(c.copy() for c in delayed), w[0].copy(), 0,
-                                  n - 1, step=step)
+        for car in () if skip else range(1, len(self._stress_steps) + 1):
+            xv, _ = self._rollout_casadi(gains, x, a, delayed, w[0], n - 1, car=car)
             stressed.append(np.vstack([x[None, :], xv]))
         return Realisation(nominal, np.vstack([a[None, :], us]), tuple(stressed))
 

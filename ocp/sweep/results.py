@@ -39,14 +39,17 @@ COLUMNS = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", 
 #: (``closed_loop.friction_adaptation``), the estimate of D over the
 #: nominal D at the drive's end [-] and the D scale planned on then [-];
 #: then, for a closed loop, the cycles planned from the committed
-#: reference's state because the measured one gave no plan [-]; last, the
+#: reference's state because the measured one gave no plan [-]; the
 #: cycles that committed an alternative from the same search after their
-#: plan's realisation failed (``closed_loop.alternatives``) [-].
+#: plan's realisation failed (``closed_loop.alternatives``) [-]; last, the
+#: cycles that committed a plan only a stressed car could not follow,
+#: because the committed one ran out [-].
 EXTRA_COLUMNS = ("s0_nominal_m", "surface_D", "unsafe_plans", "replans", "on_road", "ocp_status",
                  "ocp_iterations", "drive_wall_s", "ocp_wall_s", "refined_plans", "refine_fallbacks",
                  "plant", "reason", "end_s_m", "lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad",
                  "beta_error_rms_rad", "saturation_share", "unrealised_plans", "obstacles",
-                 "D_scale_estimate", "D_scale_planned", "reference_plans", "alternative_plans")
+                 "D_scale_estimate", "D_scale_planned", "reference_plans", "alternative_plans",
+                 "stress_waived_plans")
 ALL_COLUMNS = COLUMNS + EXTRA_COLUMNS
 #: The plant of a stored row without one: a ``results.csv`` from before the
 #: ``plant`` column was driven with perfect actuation.

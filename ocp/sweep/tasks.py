@@ -427,8 +427,8 @@ TRACKING_COLUMNS = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error
 
 
 def _tracking_columns(res: Any) -> dict[str, Any]:
-    """The :data:`TRACKING_COLUMNS`, ``unrealised_plans``, ``reference_plans`` and
-    ``alternative_plans`` of a drive, and
+    """The :data:`TRACKING_COLUMNS`, ``unrealised_plans``, ``reference_plans``,
+    ``alternative_plans`` and ``stress_waived_plans`` of a drive, and
     with a friction estimate ``D_scale_estimate`` and ``D_scale_planned``
     (none with perfect actuation: the cells stay empty)."""
     if res.tracking is None:
@@ -436,7 +436,8 @@ def _tracking_columns(res: Any) -> dict[str, Any]:
     summary = res.tracking.summary()
     out = {k: float(summary[k]) for k in TRACKING_COLUMNS} | {"unrealised_plans": int(res.unrealised_plans),
                                                                "reference_plans": int(res.reference_plans),
-                                                               "alternative_plans": int(res.alternative_plans)}
+                                                               "alternative_plans": int(res.alternative_plans),
+                                                               "stress_waived_plans": int(res.stress_waived_plans)}
     friction = res.tracking.friction
     if friction is not None:
         out |= {"D_scale_estimate": float(friction["D_scale_estimate"]),

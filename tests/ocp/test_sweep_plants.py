@@ -38,7 +38,8 @@ DETERMINISTIC = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "sta
 TRACKING = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad", "beta_error_rms_rad",
             "saturation_share")
 #: The columns added with plants.
-NEW = ("plant", "reason", "end_s_m") + TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans")
+NEW = ("plant", "reason", "end_s_m") + TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans",
+                                                   "stress_waived_plans")
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +85,8 @@ def test_plant_column_distinguishes_rows(swept, track, esm_cache):
     assert [r["plant"] for r in rows] == list(PLANTS)
     assert len({row_key(r) for r in rows}) == 3 and len({t.key() for t in tasks}) == 3
     ideal, lagged, mismatch = rows
-    assert all(ideal[c] == "" for c in TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans"))
+    assert all(ideal[c] == "" for c in TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans",
+                                                   "stress_waived_plans"))
     for r in (lagged, mismatch):
         assert all(float(r[c]) >= 0.0 for c in TRACKING) and int(r["unrealised_plans"]) >= 0
         assert int(r["reference_plans"]) >= 0 and int(r["alternative_plans"]) >= 0

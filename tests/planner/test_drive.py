@@ -375,3 +375,34 @@ def test_a_plan_that_fails_its_realisation_gives_way_to_an_alternative(planner, 
     else:
         assert res.alternative_plans == 0 and res.unrealised_plans == 4
     assert np.all(res.plan_time_ms[1:] >= 30.0)                 # every replanning cycle realised a plan
+
+
+class _StressedCarSpins(_OffsetPrediction):
+    """A closed-loop executor whose car follows the plan exactly, and whose
+    realisation of every plan with its root in [``t_from``, ``t_to``] [s]
+    passes on the nominal car but spins a stressed car (|beta| 1.5 rad)."""
+
+    def __init__(self, t_from, t_to):
+        super().__init__(math.inf, math.inf)
+        self.fault_from, self.fault_to = t_from, t_to
+
+    def realise(self, t_s, states, inputs, nominal_ok=None):
+        from planner.tracking import Realisation
+
+        stressed = np.array(states, dtype=float)
+        if self.fault_from <= float(t_s[0]) <= self.fault_to:
+            stressed[len(stressed) // 2:, 4] = 1.5               # StateIndex.BETA
+        return Realisation(np.array(states, dtype=float), inputs, (stressed,))
+
+
+def test_a_plan_only_a_stressed_car_cannot_follow_is_committed_when_the_committed_one_runs_out(planner):
+    """Closed loop: while every new plan fails its realisation on a stressed
+    car only (roots at 1.6-6.4 s), the committed plan (the first, to 6.4 s)
+    runs on; the cycle whose switch at 5.6 s it would not outlast by a
+    cycle commits the new plan instead of letting the drive run out of
+    reference (``stress_waived_plans``), and the lap finishes on the road.
+    The other six cycles keep the committed plan."""
+    road = planner.road
+    res = drive(planner, start_state(road, 12.0), executor=_StressedCarSpins(1.0, 6.5))
+    assert res.completed and res.on_road and res.failed_plans == 0
+    assert res.stress_waived_plans == 1 and res.unrealised_plans == 6

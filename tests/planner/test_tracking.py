@@ -266,3 +266,36 @@ def test_plans_for_a_plant_keep_its_rate_limit_share_and_the_extra_margin(manifo
     assert clearance >= cfg.road.road_margin_m + cfg.closed_loop.extra_margin_m - 0.01
     rate = np.abs(np.diff(p.inputs[:, InputIndex.DELTA])) / DT
     assert np.max(rate) <= 2.4 + 1e-9
+
+
+def test_the_realisation_in_one_casadi_call_equals_the_step_by_step_rollout(manifold):
+    """:meth:`TrackingExecutor.realise` rolls the controller and the car out
+    in one CasADi call per car; the step-by-step rollout (the prediction's,
+    in Python) gives the same states and applied inputs to rounding, on a
+    U-turn plan under the lagged plant (a dead time, lags, a rate limit),
+    for the nominal car and both stressed ones."""
+    from collections import deque
+
+    from planner.config import load_planner_config
+    from planner.drive import start_state
+    from planner.road import load_road
+    from planner.search import Planner
+
+    veh, sur = load_vehicle(), load_surface()
+    road = load_road("uturn")
+    plan = Planner(manifold, road, veh, sur, load_planner_config()).plan(start_state(road, 12.0))
+    plant = load_plant("lagged")
+    ex = TrackingExecutor(plant, veh, sur, DT, plan.states[0], plan.inputs[0], stress_friction_share=0.05)
+    assert ex.controller.delay == 1
+    real = ex.realise(plan.t_s, plan.states, plan.inputs)
+    gains = ex.controller.design(plan.t_s, plan.states, plan.inputs)
+    _, w = ex.controller.reference(plan.inputs)
+    n = len(plan.t_s)
+    for car, got in zip((None, *ex._stress_steps), (real.states, *real.stressed)):
+        xs, us = ex._rollout(gains, plan.states[0].copy(), plan.inputs[0].copy(), deque([w[1].copy()]),
+                             w[0].copy(), 0, n - 1, step=car)
+        np.testing.assert_allclose(got[1:], xs, rtol=0, atol=1e-9)
+        if car is None:
+            np.testing.assert_allclose(real.inputs[1:], us, rtol=0, atol=1e-12)
+    # the realisation is a real change of the plan (the rollout is not the identity)
+    assert np.max(np.abs(real.states - plan.states)) > 1e-4
