@@ -218,6 +218,10 @@ class CostsConfig:
                                      doc="window over which the road curvature is averaged for the envelope")
     envelope_width_share: float = field(float, "", low=0.0, high=3.0,
                                         doc="share of the usable road width added to the corner radius of the envelope")
+    envelope_on_line: bool = field(bool, doc="the envelope also knows the road's smooth racing line: the corner "
+                                             "radius is the larger of the line's and the centreline's plus the "
+                                             "usable width, and the car advances along the centreline at the "
+                                             "line's progress per metre driven")
     envelope_beta_max_rad: float = field(float, "rad", positive=True,
                                          doc="the envelope's corner speeds come from equilibria with |beta| up to this")
     prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road "

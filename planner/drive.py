@@ -465,13 +465,12 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
 
     cl_cfg = planner.config.closed_loop
     resume = getattr(planner, "alternative", None)
-    make_alternative = None
-    if closed and cl_cfg.alternatives > 0 and resume is not None:
-        def make_alternative(fault_sample: int, deadline: float) -> Plan | None:
-            q = resume(fault_sample, cl_cfg.alternative_expansions, deadline)
-            if q is not None:
-                counters.plan_time_ms[-1] += q.stats.wall_time_ms
-            return q
+
+    def make_alternative(fault_sample: int, deadline: float) -> Plan | None:
+        q = resume(fault_sample, cl_cfg.alternative_expansions, deadline)
+        if q is not None:
+            counters.plan_time_ms[-1] += q.stats.wall_time_ms
+        return q
 
     p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
@@ -503,7 +502,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         cycle += 1
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
                 road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
-                reference_fallback=cl_cfg.reference_fallback, alternative=make_alternative,
+                reference_fallback=cl_cfg.reference_fallback,
+                alternative=make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None else None,
                 alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s)
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)

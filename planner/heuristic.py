@@ -69,15 +69,48 @@ def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray, mu_x: float 
 def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_brake, g_mps2):
     """Backward braking pass: at station ``i`` the deceleration ``brake_mps2``
     [m/s^2] is scaled by :func:`rear_braking_share` of the lateral friction
-    ``v^2 kappa / g`` the car needs there at the speed it must reach."""
+    ``v^2 kappa / g`` the car needs there at the speed it must reach.
+    ``ds_m``: the distance driven from one station to the next [m], one
+    number or one per step."""
     v = np.array(v_cap_mps, dtype=float)
+    h = np.broadcast_to(np.asarray(ds_m, dtype=float), (max(len(v) - 1, 0),))
     mu_x = straight_braking_friction(surface, lam_brake)
     for i in range(len(v) - 2, -1, -1):
         b = brake_mps2
         if kappa_1pm[i] > 0:
             b = brake_mps2 * float(rear_braking_share(surface, lam_brake, v[i + 1] ** 2 * kappa_1pm[i] / g_mps2, mu_x))
-        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * b * ds_m))
+        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * b * h[i]))
     return v
+
+
+def line_geometry(road: Road, s_line_m: np.ndarray, d_line_m: np.ndarray,
+                  s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Curvature [1/m] of a line along ``road`` (lateral offsets ``d_line_m``
+    [m] at the stations ``s_line_m`` [m], as :func:`planner.road.racing_line.road_line`
+    gives them) and its progress along the centreline per metre driven on
+    it [-], both at the (unwrapped) stations ``s_m`` [m]. On an open road,
+    beyond the line's ends, the centreline's (curvature, and 1)."""
+    x, y = road.to_cartesian(s_line_m, d_line_m)
+    x, y, sl = np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(s_line_m, dtype=float)
+    if road.closed:
+        x, y, sl = np.append(x, x[0]), np.append(y, y[0]), np.append(sl, road.length_m)
+    dx, dy = np.diff(x), np.diff(y)
+    dl = np.maximum(np.hypot(dx, dy), 1e-9)
+    gain_seg = np.diff(sl) / dl                         # centreline metres per line metre, per segment
+    phi = np.unwrap(np.arctan2(dy, dx))
+    kap_pt = np.diff(phi) / (0.5 * (dl[1:] + dl[:-1]))  # at the inner points
+    s_seg = 0.5 * (sl[1:] + sl[:-1])
+    s_pt = sl[1:-1]
+    if road.closed:
+        L = road.length_m
+        sw = np.mod(s_m, L)
+        kap = np.interp(sw, s_pt, kap_pt, period=L)
+        gain = np.interp(sw, s_seg, gain_seg, period=L)
+        return kap, gain
+    inside = (s_m >= sl[0]) & (s_m <= sl[-1])
+    kap = np.where(inside, np.interp(s_m, s_pt, kap_pt), road.kappa(road.wrap_s(s_m)))
+    gain = np.where(inside, np.interp(s_m, s_seg, gain_seg), 1.0)
+    return kap, gain
 
 
 class EnvelopeBound:
@@ -94,12 +127,22 @@ class EnvelopeBound:
         width_share: share of the usable road width added to the radius.
         beta_max_rad: corner speeds from the equilibria with |beta| up to this [rad].
         ds_m, dv_mps: table spacing; dt_s: integration step of the table.
+        line: ``(s_m, d_m)`` of a smooth racing line (stations and lateral
+            offsets [m]); with it the corner radius is the larger of the
+            line's own (smoothed over the window) and the centreline's plus
+            the usable width, the braking distances are the line's, and the
+            car advances along the centreline at its speed times the line's
+            centreline progress per metre (:func:`line_geometry`): looser
+            than the centreline bound on kinks, which the line straightens,
+            and on the inside of corners, where a metre driven gains more
+            than a metre of centreline.
     """
 
     def __init__(self, road: Road, manifold: Manifold, accel_mps2: float, brake_mps2: float,
                  v_max_mps: float, car_width_m: float, duration_s: float, k_max: int,
                  window_m: float = 20.0, width_share: float = 1.0, beta_max_rad: float = np.inf, ds_m: float = 1.0,
-                 dv_mps: float = 0.5, dt_s: float = 0.05, lam_brake: float | None = None):
+                 dv_mps: float = 0.5, dt_s: float = 0.05, lam_brake: float | None = None,
+                 line: tuple[np.ndarray, np.ndarray] | None = None):
         self.road, self.Ts, self.v_max = road, duration_s, v_max_mps
         L = road.length_m
         if road.closed:
@@ -107,26 +150,35 @@ class EnvelopeBound:
         else:
             s = np.arange(-OPEN_EXTENSION_M, L + OPEN_EXTENSION_M + ds_m, ds_m)
         sw = road.wrap_s(s)
-        kap = np.abs(road.kappa(sw))
         n = max(1, int(round(window_m / ds_m)))
         kern = np.ones(2 * n + 1) / (2 * n + 1)
-        ksm = np.convolve(np.pad(kap, n, mode="edge"), kern, mode="valid")
+
+        def smoothed_radius(kappa: np.ndarray) -> np.ndarray:
+            ksm = np.convolve(np.pad(np.abs(kappa), n, mode="edge"), kern, mode="valid")
+            with np.errstate(divide="ignore"):
+                return np.where(ksm > 1e-9, 1.0 / np.maximum(ksm, 1e-9), np.inf)
+
         width = road.w_left(sw) + road.w_right(sw)
         usable = np.maximum(width - car_width_m, 0.0)
-        with np.errstate(divide="ignore"):
-            R_eff = np.where(ksm > 1e-9, 1.0 / np.maximum(ksm, 1e-9), np.inf) + width_share * usable
+        R_eff = smoothed_radius(road.kappa(sw)) + width_share * usable
+        gain = np.ones(len(s))
+        if line is not None:
+            kap_line, gain = line_geometry(road, line[0], line[1], s)
+            R_eff = np.maximum(R_eff, smoothed_radius(kap_line))
         radii, vtop = manifold.steady_top_speed(beta_max_rad)
         # Beyond the largest radius: constant lateral acceleration of the last one.
         a_lat = vtop[-1] ** 2 / radii[-1]
         v_cap = np.where(R_eff <= radii[-1], np.interp(R_eff, radii, vtop),
                          np.sqrt(a_lat * np.minimum(R_eff, 1e9)))
         v_cap = np.minimum(v_cap, v_max_mps)
-        # Backward pass: braking limit ahead of slow corners.
+        # Backward pass: braking limit ahead of slow corners (over the
+        # distance driven between stations: on the line, ds / gain).
+        step = ds_m if line is None else ds_m / np.maximum(0.5 * (gain[1:] + gain[:-1]), 1e-3)
         if lam_brake is not None:
-            v_env = _combined_braking_pass(v_cap, ds_m, brake_mps2, 1.0 / R_eff, manifold.surface,
+            v_env = _combined_braking_pass(v_cap, step, brake_mps2, 1.0 / R_eff, manifold.surface,
                                            lam_brake, manifold.vehicle.gravity_mps2)
         else:
-            v_env = braking_pass(v_cap, ds_m, brake_mps2)
+            v_env = braking_pass(v_cap, step, brake_mps2)
         self._s = s
         #: Corner-speed cap [m/s] at the table stations, before the braking pass.
         self.v_cap = v_cap
@@ -143,7 +195,8 @@ class EnvelopeBound:
             for _ in range(steps):
                 cap = np.interp(pos, s, v_env, right=v_max_mps)
                 u_new = np.minimum(u + accel_mps2 * dt_s, cap)
-                pos = pos + 0.5 * (u + u_new) * dt_s
+                rate = 1.0 if line is None else np.interp(pos, s, gain, right=1.0)
+                pos = pos + 0.5 * (u + u_new) * dt_s * rate
                 u = np.minimum(u_new, np.interp(pos, s, v_env, right=v_max_mps))
             table[k] = pos - S0
         self._table = table

@@ -486,6 +486,9 @@ class Planner:
         timing, costs = config.timing, self.active_costs
         self.top_speed_bound = TopSpeedBound(self.limits.accel_max_mps2, vehicle.v_max_mps,
                                              timing.primitive_duration_s)
+        smooth_line = None
+        if costs.w_line_m_per_m2 > 0.0 or (costs.heuristic_envelope and costs.envelope_on_line):
+            smooth_line = road_line(road, 0.5 * vehicle.width_m + costs.line_margin_m)
         self.envelope_bound = None
         if costs.heuristic_envelope:
             self.envelope_bound = EnvelopeBound(
@@ -493,14 +496,15 @@ class Planner:
                 vehicle.width_m, timing.primitive_duration_s,
                 timing.horizon_primitives + costs.terminal_extra_primitives,
                 window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
-                beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip())
+                beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip(),
+                line=smooth_line if costs.envelope_on_line else None)
         #: The road's smooth racing line for the line guidance
         #: (``costs.w_line_m_per_m2``): stations and lateral offsets [m], and
         #: the weight [-] per station, 0 within ``costs.obstacle_reach_m`` of an
         #: obstacle (None where no station is near one); None when it is off.
         self.line = None
         if costs.w_line_m_per_m2 > 0.0:
-            s_line, d_line = road_line(road, 0.5 * vehicle.width_m + costs.line_margin_m)
+            s_line, d_line = smooth_line
             clear = clear_of_obstacles(road, s_line, costs.obstacle_reach_m)
             self.line = (s_line, d_line, None if clear.all() else clear.astype(float))
         #: Tightest radius [m] of an inside road edge (inf on a straight road):

@@ -8,7 +8,7 @@ import pytest
 
 from esm.limits import longitudinal_limits
 from planner.heuristic import EnvelopeBound, TopSpeedBound, top_speed_distance_m
-from planner.road import road_from_segments, straight_road
+from planner.road import load_road, road_from_segments, straight_road
 
 TS, K_MAX = 0.8, 3
 HALF_WIDTH = 5.0
@@ -86,3 +86,50 @@ def test_envelope_before_a_corner_is_the_braking_parabola(manifold, limits, widt
     assert np.all(env.envelope_mps(far) == veh.v_max_mps)
     # Overspeed: what exceeds the envelope at the station.
     assert env.overspeed_mps(np.array([90.0]), np.array([parabola[20] + 1.5]))[0] == pytest.approx(1.5, rel=1e-9)
+
+
+def test_line_geometry_on_a_ring_and_a_straight():
+    """A line 3 m inside a ring of radius 50 m (closed, one 360 deg left
+    arc) has curvature 1/47 1/m and advances the centreline 50/47 m per
+    metre driven; a line at a constant offset on a straight has curvature 0
+    and advances it 1 m per metre."""
+    from planner.heuristic import line_geometry
+
+    ring = road_from_segments("ring", [{"arc": {"radius_m": 50.0, "angle_deg": 360.0, "direction": "left"}}],
+                              closed=True, width_left_m=5.0, width_right_m=5.0)
+    s_line = np.linspace(0.0, ring.length_m, 157, endpoint=False)
+    s = np.linspace(-ring.length_m, 2 * ring.length_m, 301)
+    kap, gain = line_geometry(ring, s_line, np.full(len(s_line), 3.0), s)
+    np.testing.assert_allclose(kap, 1.0 / 47.0, rtol=2e-3)
+    np.testing.assert_allclose(gain, 50.0 / 47.0, rtol=2e-3)
+    road = straight_road(200.0, 10.0)
+    s_line = np.linspace(0.0, road.finish_s_m, 101)
+    kap, gain = line_geometry(road, s_line, np.full(len(s_line), -2.0), np.linspace(0.0, road.finish_s_m, 50))
+    np.testing.assert_allclose(kap, 0.0, atol=1e-9)
+    np.testing.assert_allclose(gain, 1.0, rtol=1e-9)
+
+
+def test_the_envelope_on_the_line_keeps_the_larger_radius_and_the_lines_progress(manifold, vehicle, gravel):
+    """``costs.envelope_on_line``: the corner radius is the larger of the
+    line's and the centreline's plus the usable width. On the U-turn's
+    hairpin the second is larger everywhere, so the corner-speed cap is the
+    centreline envelope's, but the progress bound counts the line's
+    centreline progress per metre driven (the line runs inside the arc) and
+    is longer there. On mixed_circuit the line straightens kinks, and the
+    cap is higher there and nowhere lower."""
+    from planner.config import load_planner_config
+    from planner.search import Planner
+
+    cfg = load_planner_config()
+    line_cfg = cfg.replace(costs={"envelope_on_line": True})
+    road = load_road("uturn")
+    plain = Planner(manifold, road, vehicle, gravel, cfg).envelope_bound
+    on_line = Planner(manifold, road, vehicle, gravel, line_cfg).envelope_bound
+    np.testing.assert_array_equal(on_line.v_cap, plain.v_cap)
+    s = np.linspace(0.0, road.finish_s_m, 200)
+    d_plain, d_line = plain.distance(s, np.full(len(s), 10.0), 8), on_line.distance(s, np.full(len(s), 10.0), 8)
+    assert np.max(d_line - d_plain) > 1.0
+    road = load_road("mixed_circuit")
+    plain = Planner(manifold, road, vehicle, gravel, cfg).envelope_bound
+    on_line = Planner(manifold, road, vehicle, gravel, line_cfg).envelope_bound
+    assert np.all(on_line.v_cap >= plain.v_cap) and np.max(on_line.v_cap - plain.v_cap) > 1.0
