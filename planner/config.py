@@ -222,6 +222,10 @@ class CostsConfig:
                                              "radius is the larger of the line's and the centreline's plus the "
                                              "usable width, and the car advances along the centreline at the "
                                              "line's progress per metre driven")
+    envelope_line_scope: str = field(str, choices=("all", "heuristic"),
+                                     doc="with envelope_on_line: 'all' = the line's envelope everywhere (heuristic, "
+                                         "overspeed term, prunes, terminal checks, fail-safe tail); 'heuristic' = "
+                                         "in the heuristic's progress bound only, the centreline's for the rest")
     envelope_beta_max_rad: float = field(float, "rad", positive=True,
                                          doc="the envelope's corner speeds come from equilibria with |beta| up to this")
     prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road "

@@ -490,14 +490,22 @@ class Planner:
         if costs.w_line_m_per_m2 > 0.0 or (costs.heuristic_envelope and costs.envelope_on_line):
             smooth_line = road_line(road, 0.5 * vehicle.width_m + costs.line_margin_m)
         self.envelope_bound = None
+        #: The bound of the heuristic's progress: the envelope, or with
+        #: ``costs.envelope_line_scope: heuristic`` the envelope on the line.
+        self.distance_bound = None
         if costs.heuristic_envelope:
-            self.envelope_bound = EnvelopeBound(
-                road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
-                vehicle.width_m, timing.primitive_duration_s,
-                timing.horizon_primitives + costs.terminal_extra_primitives,
-                window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
-                beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip(),
-                line=smooth_line if costs.envelope_on_line else None)
+            def envelope(line):
+                return EnvelopeBound(
+                    road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
+                    vehicle.width_m, timing.primitive_duration_s,
+                    timing.horizon_primitives + costs.terminal_extra_primitives,
+                    window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
+                    beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip(), line=line)
+
+            everywhere = costs.envelope_on_line and costs.envelope_line_scope == "all"
+            self.envelope_bound = envelope(smooth_line if everywhere else None)
+            self.distance_bound = (envelope(smooth_line) if costs.envelope_on_line and not everywhere
+                                   else self.envelope_bound)
         #: The road's smooth racing line for the line guidance
         #: (``costs.w_line_m_per_m2``): stations and lateral offsets [m], and
         #: the weight [-] per station, 0 within ``costs.obstacle_reach_m`` of an
@@ -543,10 +551,11 @@ class Planner:
         envelope. The remaining horizon includes ``costs.terminal_extra_primitives``
         beyond the horizon (the terminal value, :meth:`_child_costs`)."""
         k_rem = self.config.timing.horizon_primitives - int(depth) + self.active_costs.terminal_extra_primitives
-        bound = self.top_speed_bound if (plain or self.envelope_bound is None) else self.envelope_bound
+        enveloped = not plain and self.envelope_bound is not None
+        bound = self.distance_bound if enveloped else self.top_speed_bound
         h = progress_lost_m(bound.distance(s_m, v_mps, k_rem), self.vehicle.v_max_mps, self.config.timing, k_rem)
-        if bound is self.envelope_bound and self.active_costs.w_overspeed_m_per_mps > 0.0:
-            h = h + overspeed_cost_m(bound.overspeed_mps(s_m, v_mps), self.active_costs)
+        if enveloped and self.active_costs.w_overspeed_m_per_mps > 0.0:
+            h = h + overspeed_cost_m(self.envelope_bound.overspeed_mps(s_m, v_mps), self.active_costs)
         return h
 
     def line_at(self, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -81,6 +81,7 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   envelope_window_m: 20.0      # [m] window of the curvature average of the envelope
   envelope_width_share: 1.0    # [-] share of the usable width (road - car) added to the corner radius
   envelope_on_line: false      # true = the envelope also knows the smooth racing line: radius max(line's, centreline's + width), centreline progress per metre driven on the line
+  envelope_line_scope: all     # with envelope_on_line: all = everywhere the envelope is used; heuristic = the heuristic's progress bound only
   envelope_beta_max_rad: 1.0   # [rad] corner speeds of the envelope from equilibria with |beta| up to this
   prune_lateral: true          # drop children that cannot turn away from the nearer edge in time (at the friction limit)
   lateral_accel_share: 1.0     # [-] share of the tyres' friction limit D g for that check (1 = the physical bound)

@@ -133,3 +133,32 @@ def test_the_envelope_on_the_line_keeps_the_larger_radius_and_the_lines_progress
     plain = Planner(manifold, road, vehicle, gravel, cfg).envelope_bound
     on_line = Planner(manifold, road, vehicle, gravel, line_cfg).envelope_bound
     assert np.all(on_line.v_cap >= plain.v_cap) and np.max(on_line.v_cap - plain.v_cap) > 1.0
+
+
+def test_the_line_envelope_can_be_kept_to_the_heuristic(manifold, vehicle, gravel):
+    """``costs.envelope_line_scope: heuristic``: the search's envelope (the
+    overspeed term, the prunes, the terminal checks) stays the centreline
+    one, bit for bit, and only the heuristic's progress bound is the line's."""
+    from planner.config import load_planner_config
+    from planner.search import Planner
+
+    road = load_road("uturn")
+    cfg = load_planner_config()
+    plain = Planner(manifold, road, vehicle, gravel, cfg)
+    everywhere = Planner(manifold, road, vehicle, gravel, cfg.replace(costs={"envelope_on_line": True}))
+    scoped = Planner(manifold, road, vehicle, gravel,
+                     cfg.replace(costs={"envelope_on_line": True, "envelope_line_scope": "heuristic"}))
+    assert plain.distance_bound is plain.envelope_bound and everywhere.distance_bound is everywhere.envelope_bound
+    np.testing.assert_array_equal(scoped.envelope_bound.v_env, plain.envelope_bound.v_env)
+    np.testing.assert_array_equal(scoped.distance_bound._table, everywhere.envelope_bound._table)
+    s, v = np.linspace(0.0, road.finish_s_m, 50), np.full(50, 10.0)
+    # the heuristic: the line's progress bound with the centreline's overspeed term
+    np.testing.assert_allclose(scoped.heuristic_m(s, v, 2) - _overspeed(plain, s, v),
+                               everywhere.heuristic_m(s, v, 2) - _overspeed(everywhere, s, v), rtol=0, atol=1e-9)
+    assert np.max(np.abs(scoped.heuristic_m(s, v, 2) - plain.heuristic_m(s, v, 2))) > 0.1
+
+
+def _overspeed(planner, s, v):
+    from planner.costs import overspeed_cost_m
+
+    return overspeed_cost_m(planner.envelope_bound.overspeed_mps(s, v), planner.active_costs)
