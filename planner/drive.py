@@ -740,7 +740,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     elif p.feasible:
         if closed_loop is not None:
             t_cycle = time.perf_counter() - 1e-3 * counters.plan_time_ms[-1]
-            tries, waived0 = 0, counters.stress_waived
+            tries, waived = 0, False
             while True:
                 t_real = time.perf_counter()
                 s_plan = p.s_m
@@ -751,7 +751,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
 
                 real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok)
                 p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
-                bad, why = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
+                bad, why, nominal_fine = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
                 counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_real)
                 if why is None:
                     break
@@ -763,12 +763,13 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                      and time.perf_counter() < deadline else None)
                 tries += 1
                 if q is None or not q.feasible or not q.tail_safe or q.t_s[-1] + 1e-9 < ref.t_s[-1]:
-                    if ref.last - ref.i_now <= n_rep_next and nominal_ok(p.states):
+                    if ref.last - ref.i_now <= n_rep_next and nominal_fine:
                         # The committed plan ends before the next cycle could
                         # replace it; a plan the nominal car drives on the road
                         # within the side-slip bound (only a stressed car does
                         # not) is better than none.
                         counters.stress_waived += 1
+                        waived = True
                         log.info("cycle %d: the committed plan ends before the next switch; committed the plan "
                                  "the nominal car drives within the bounds", cycle)
                         break
@@ -776,7 +777,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                     log.info("cycle %d: kept the committed one", cycle)
                     return
                 p = q
-            if tries and counters.stress_waived == waived0:
+            if tries and not waived:
                 counters.alternatives += 1
                 log.info("cycle %d: committed alternative %d", cycle, tries)
         ref.commit(p, i_pred)
@@ -785,12 +786,12 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
 
 
 def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
-                        beta_max_rad: float) -> tuple[np.ndarray, str | None]:
+                        beta_max_rad: float) -> tuple[np.ndarray, str | None, bool]:
     """(N,) True at the samples of a realisation (``real``, as returned by
     :meth:`ClosedLoopExecutor.realise`) that are faults: |beta| above
     ``beta_max_rad`` on the nominal car or on any stressed car, or the
-    nominal car's footprint off the road; and why, for the log (None when
-    there is no fault)."""
+    nominal car's footprint off the road; why, for the log (None when
+    there is no fault); and whether the nominal car alone has no fault."""
     beta = np.abs(real.states[:, StateIndex.BETA])
     stressed = np.zeros(len(beta), dtype=bool)
     for x in real.stressed:
@@ -804,7 +805,7 @@ def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
         why = f"reaches |beta| > {beta_max_rad:.2f} rad on a car with a little more or less grip"
     elif np.any(off):
         why = "leaves the road"
-    return bad, why
+    return bad, why, not (np.any(beta > beta_max_rad) or np.any(off))
 
 
 def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:

@@ -343,7 +343,7 @@ class _Search:
     """Mutable state of one search: OPEN, CLOSED, the nodes, the counters,
     the best node so far and (with ``keep_tree``) the explored tree."""
 
-    def __init__(self, nodes: NodeStore, keep_tree: bool):
+    def __init__(self, nodes: NodeStore, keep_tree: bool, weight: float, bound_g: float = math.inf):
         self.open = OpenList()
         self.closed: set[int] = set()
         self.nodes = nodes
@@ -355,8 +355,10 @@ class _Search:
         self.edges_x: list[np.ndarray] = []
         self.edges_y: list[np.ndarray] = []
         self.closed_ids: list[int] = []
-        #: The heuristic's weight and the cost bound [m] the search runs with.
-        self.weight, self.bound_g = 1.0, math.inf
+        #: The heuristic's weight in the priority, and the cost [m] of a
+        #: horizon node already found (a child whose cost plus heuristic,
+        #: unweighted, is not below it is dropped; inf in a first search).
+        self.weight, self.bound_g = weight, bound_g
         #: Nodes whose subtrees the search no longer selects or expands
         #: (:meth:`Planner.alternative`); empty in a first search.
         self.blocked: set[int] = set()
@@ -420,16 +422,14 @@ class _Search:
 @dataclasses.dataclass
 class _Resumable:
     """What :meth:`Planner.alternative` needs to resume the last search:
-    the search, its root (state, time [s], progress [m]), the chain of node
-    ids of the plan it last returned, its heuristic weight and cost bound [m]."""
+    the search (with its weight and cost bound), its root (state, time [s],
+    progress [m]) and the chain of node ids of the plan it last returned."""
 
     run: _Search
     root: State
     t0_s: float
     s_root: float
     chain: list[int]
-    weight: float
-    bound_g: float
 
 
 class Planner:
@@ -807,10 +807,9 @@ class Planner:
                           StartKey(state.v_mps, state.beta_rad, state.r_radps, state.delta_rad, state.lam))
         costs = self.active_costs
         h_root = float(self.heuristic_m(s_root, state.v_mps, 0))
-        run = _Search(nodes, keep_tree)
-        run.weight = costs.heuristic_weight
+        run = _Search(nodes, keep_tree, costs.heuristic_weight)
         run.open.push(-1, costs.heuristic_weight * h_root, 0.0, 0)
-        self._search(run, s_root, state.psi_rad, costs.heuristic_weight)
+        self._search(run, s_root, state.psi_rad)
         counts = [run.expanded, run.generated, run.evaluated]
         improved = 0
         cycle_cap = costs.cycle_max_batches if costs.cycle_max_batches > 0 else math.inf
@@ -822,10 +821,9 @@ class Planner:
                 break
             g_best = nodes.g[run.goal_id]
             nodes_w = NodeStore(nodes.pose[0], nodes.start[0])
-            run_w = _Search(nodes_w, keep_tree)
-            run_w.weight, run_w.bound_g = weight, g_best
+            run_w = _Search(nodes_w, keep_tree, weight, bound_g=g_best)
             run_w.open.push(-1, weight * h_root, 0.0, 0)
-            self._search(run_w, s_root, state.psi_rad, weight, bound_g=g_best,
+            self._search(run_w, s_root, state.psi_rad,
                          max_batches=int(batches_left),
                          deadline=t_start + costs.improve_time_max_s if costs.improve_time_max_s > 0 else math.inf)
             counts = [c + n for c, n in zip(counts, (run_w.expanded, run_w.generated, run_w.evaluated))]
@@ -838,7 +836,7 @@ class Planner:
             # no safe horizon node was found: is the best partial plan safe?
             plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
                                                                          nodes.start[chain[-1]]))
-        self._last = (_Resumable(run, state, t0_s, s_root, chain, weight=run.weight, bound_g=run.bound_g)
+        self._last = (_Resumable(run, state, t0_s, s_root, chain)
                       if run.goal_id is not None else None)
         plan = self._maybe_refined(plan, t_start)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
@@ -898,7 +896,7 @@ class Planner:
         run.blocked.add(last.chain[j])
         run.blocked_parents.add(parent[last.chain[j]])
         run.goal_id, run.stop = None, "open_empty"
-        self._search(run, last.s_root, last.root.psi_rad, last.weight, bound_g=last.bound_g,
+        self._search(run, last.s_root, last.root.psi_rad,
                      deadline=deadline, budget=run.expanded + max_expansions)
         if run.goal_id is None:
             self._last = None
@@ -954,16 +952,13 @@ class Planner:
             return float(self.road.unwrap_progress(float(s[0]), s_ref_m))
         return float(self.road.wrap_s(float(s[0])))
 
-    def _search(self, run: _Search, s_root: float, psi_root: float, weight: float,
-                bound_g: float = math.inf, max_batches: int | None = None, deadline: float = math.inf,
-                budget: int | None = None) -> None:
+    def _search(self, run: _Search, s_root: float, psi_root: float, max_batches: int | None = None,
+                deadline: float = math.inf, budget: int | None = None) -> None:
         """The A* loop: close the cheapest open node, expand it, until a
         horizon node is selected, OPEN is empty or the budget is spent.
 
-        ``weight``: the heuristic's weight in the priority. ``bound_g`` [m]:
-        the cost of a horizon node already found; a child whose cost plus
-        heuristic (unweighted) is not below it cannot lead to a cheaper one
-        and is dropped. ``max_batches``: stop (``batches``) once the search
+        The heuristic's weight and the cost bound are the run's
+        (:class:`_Search`). ``max_batches``: stop (``batches``) once the search
         has computed this many primitive batches (cache misses).
         ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s].
         ``budget``: stop (``budget``) when ``run.expanded`` reaches it
@@ -1007,7 +1002,7 @@ class Planner:
             run.expanded += 1
             if run.keep_tree:
                 run.closed_ids.append(nid)
-            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root, weight, bound_g)
+            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root, run.weight, run.bound_g)
 
     def _expand(self, run: _Search, nid: int, prune_env: EnvelopeBound | None, use_terminal: bool,
                 s_root: float, psi_root: float, weight: float, bound_g: float = math.inf) -> None:
