@@ -2,8 +2,10 @@
 horizon, T_rep 0.8 s). Drives each track a few times and prints the median,
 p95 and max planning time per cycle (each the median over the runs) as
 ratios to the targets (median 50 ms, p95 200 ms, max T_rep = 800 ms), the
-lap time, and the one-off cost of compiling the transient rollouts (measured
-with an empty compile cache, outside every planning loop).
+lap time, the cycles whose search stopped on the deadline
+(``timing.search_deadline_s``; their laps depend on the machine), and the
+one-off cost of compiling the transient rollouts (measured with an empty
+compile cache, outside every planning loop).
 
     .venv/bin/python bench/bench_planner.py [--runs N] [--tracks uturn ...] [--config FILE]
 """
@@ -70,7 +72,7 @@ def main() -> None:
     for track in args.tracks:
         road = load_road(track)
         v0 = 13.0 if road.closed else 12.0
-        med, p95, mx, times, walls = [], [], [], [], []
+        med, p95, mx, times, walls, late = [], [], [], [], [], []
         for _ in range(args.runs):
             planner = Planner(m, road, veh, sur, cfg, compiled=not args.no_compile)   # cold primitive cache
             t0 = time.perf_counter()
@@ -79,11 +81,13 @@ def main() -> None:
             pt = res.plan_time_ms
             med.append(np.median(pt)); p95.append(np.percentile(pt, 95)); mx.append(pt.max())
             times.append(res.finish_time_s if res.finish_time_s is not None else float("nan"))
+            late.append(res.late_plans)
         M, P, X = np.median(med), np.median(p95), np.median(mx)
         print(f"{road.name:>14s}: {res.replans:4d} cycles, {res.status}, finish {np.median(times):.2f} s | "
               f"plan time median {M:6.1f} ms ({M / TARGET_MEDIAN_MS:.2f} x target), "
               f"p95 {P:6.1f} ms ({P / TARGET_P95_MS:.2f} x), max {X:6.1f} ms ({X / target_max:.2f} x T_rep) | "
-              f"drive wall {np.median(walls):.1f} s (runs: median {', '.join(f'{v:.0f}' for v in med)} ms)")
+              f"drive wall {np.median(walls):.1f} s (runs: median {', '.join(f'{v:.0f}' for v in med)} ms; "
+              f"late cycles {', '.join(str(n) for n in late)}; laps {', '.join(f'{t:.2f}' for t in times)} s)")
 
 
 if __name__ == "__main__":

@@ -130,7 +130,7 @@ def _run_drive(args: argparse.Namespace) -> int:
                          "p95": float(np.percentile(pt, 95)) if len(pt) else None,
                          "max": float(np.max(pt)) if len(pt) else None},
         "s0_m": args.s0, "replans": result.replans, "failed_plans": result.failed_plans,
-        "unsafe_plans": result.unsafe_plans, "family_share": result.family_share,
+        "unsafe_plans": result.unsafe_plans, "late_plans": result.late_plans, "family_share": result.family_share,
         "refined_plans": result.refined_plans, "refine_fallbacks": result.refine_fallbacks,
         "config": config.to_dict(), "config_file": str(args.config) if args.config else "planner/configs/default.yaml",
         "plant": plant.to_dict(),

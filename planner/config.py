@@ -70,6 +70,15 @@ class TimingConfig:
     planning_time_s: float = field(float, "s", low=0.0,
                                    doc="T_plan: a cycle plans from the state predicted this far ahead")
     max_expansions: int = field(int, "", positive=True, doc="N_timeout: node budget (closed nodes) of one search")
+    max_batches: int = field(int, "", low=0, high=100000,
+                             doc="primitive batches (primitive-cache misses, the costliest part of a search) the "
+                                 "first search of a cycle may compute before it stops like on its node budget "
+                                 "(0 = no bound); deterministic")
+    search_deadline_s: float = field(
+        float, "s", low=0.0, high=10.0,
+        doc="wall-clock deadline of a cycle's searches, from the start of the cycle (0 = none): the first "
+            "search stops there with its best partial plan, and no improvement search runs past it; keeps every "
+            "cycle within T_rep on a slow or loaded machine, but a lap on which it fires depends on the machine")
 
     @property
     def steps_per_primitive(self) -> int:
@@ -97,6 +106,10 @@ class TimingConfig:
         if self.planning_time_s > self.replan_period_s:
             raise ConfigError(f"{where}: field 'timing.planning_time_s' ({self.planning_time_s} s) must be <= "
                               f"'timing.replan_period_s' ({self.replan_period_s} s)")
+        if self.search_deadline_s >= self.replan_period_s:
+            raise ConfigError(f"{where}: field 'timing.search_deadline_s' ({self.search_deadline_s} s) must be "
+                              f"below 'timing.replan_period_s' ({self.replan_period_s} s): the plan is due at the "
+                              f"next switch (0 = no deadline)")
         if self.replan_period_s > self.horizon_s:
             raise ConfigError(f"{where}: field 'timing.replan_period_s' must not exceed the horizon "
                               f"(timing.horizon_primitives x timing.primitive_duration_s)")
@@ -302,6 +315,11 @@ class TerminalConfig:
     failsafe_breadth: int = field(int, "", low=1, high=50, doc="calmest children followed at each level of the recovery")
     failsafe_beta_max_rad: float = field(float, "rad", positive=True,
                                          doc="a recovery ends with |side-slip| at most this (grip driving)")
+    failsafe_partial_candidates: int = field(
+        int, "", low=1, high=50,
+        doc="a search that ends without a safe horizon node (node budget, batch bound or deadline) returns the "
+            "deepest, then furthest node with a recovery among this many of its deepest nodes (1 = the deepest, "
+            "furthest node alone, safe or not)")
     goal_lookahead: bool = field(bool, doc="a horizon node is the goal only if one of its children is on the "
                                            "road and within the envelope; else it is a dead end")
 

@@ -77,7 +77,7 @@ class PlannerLike(Protocol):
     vehicle: Vehicle
 
     def plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None,
-             keep_tree: bool = False) -> Plan: ...
+             keep_tree: bool = False, realtime: bool = True) -> Plan: ...
 
 
 class Executor(Protocol):
@@ -182,6 +182,10 @@ class DriveResult:
             whose realisation failed only on a stressed car
             (``closed_loop.stress_friction_share``), because the committed
             plan ended before the next switch (not counted as unrealised).
+        late_plans: cycles in which a search stopped on the wall-clock
+            deadline (``timing.search_deadline_s``, ``costs.improve_time_max_s``;
+            :attr:`planner.search.PlanStats.late`): 0 means the lap does not
+            depend on the machine's speed.
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -216,6 +220,7 @@ class DriveResult:
     reference_plans: int = 0
     alternative_plans: int = 0
     stress_waived_plans: int = 0
+    late_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
 
@@ -314,6 +319,7 @@ class DriveCounters:
         reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
+        late: cycles in which a search stopped on the wall-clock deadline.
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
@@ -330,6 +336,7 @@ class DriveCounters:
     reference: int = 0
     alternatives: int = 0
     stress_waived: int = 0
+    late: int = 0
 
 
 @dataclasses.dataclass
@@ -463,6 +470,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
         return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback)
 
+    # The first plan is made before the start, while the car waits: no deadline.
+    p0 = _make_plan(planner, counters, start, 0.0, s_start, 0, keep_plans and (tree_cycles is None or 0 in tree_cycles),
+                    keep_plans, realtime=False)
+
     cl_cfg = planner.config.closed_loop
     resume = getattr(planner, "alternative", None)
 
@@ -472,7 +483,6 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             counters.plan_time_ms[-1] += q.stats.wall_time_ms
         return q
 
-    p0 = make_plan(start, 0.0, s_start, 0)
     if not p0.feasible:
         _report(progress, 0, driven, s_start, goal_s, "no_plan")
         return _result(status="no_plan", finish_t=None, driven=driven, counters=counters, road=road,
@@ -532,15 +542,21 @@ def _start_progress(road: Road, start: State) -> float:
 
 
 def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s: float, s_ref_m: float,
-               cycle: int, keep_tree: bool, keep_plans: bool, fallback: State | None = None) -> Plan:
+               cycle: int, keep_tree: bool, keep_plans: bool, fallback: State | None = None,
+               realtime: bool = True) -> Plan:
     """One planning cycle, counted in ``counters``: a plan from ``state``,
     or, if none is found there and a ``fallback`` root is given, from that
-    (the cycle's planning time is then both searches')."""
-    p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
+    (the cycle's planning time is then both searches'). ``realtime``: the
+    searches keep the cycle's deadline (``timing.search_deadline_s``;
+    False for the plan made before the start)."""
+    p = (planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree) if realtime
+         else planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=False))
     wall_ms = p.stats.wall_time_ms
+    late = bool(getattr(p.stats, "late", False))
     if not p.feasible and fallback is not None:
         q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
         wall_ms += q.stats.wall_time_ms
+        late = late or bool(getattr(q.stats, "late", False))
         if q.feasible:
             counters.reference += 1
             log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from the reference's",
@@ -548,6 +564,8 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
             p = q
     counters.replans += 1
     counters.plan_time_ms.append(wall_ms)
+    if late:
+        counters.late += 1
     if keep_plans:
         counters.plans.append(p)
     info = getattr(p, "refinement", None)
@@ -860,6 +878,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
                        alternative_plans=counters.alternatives, stress_waived_plans=counters.stress_waived,
+                       late_plans=counters.late,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 

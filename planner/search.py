@@ -141,6 +141,9 @@ class PlanStats:
             plan replaced the plan before them.
         cost_m: the cost ``g`` of the plan's last node [m] (distance lost
             against top speed plus the augmentation terms).
+        late: a search of this cycle stopped on the wall-clock deadline
+            (``timing.search_deadline_s`` or ``costs.improve_time_max_s``),
+            so the plan depends on the machine's speed.
 
     The counts add up the first search and its improvement searches.
     """
@@ -155,6 +158,7 @@ class PlanStats:
     cache_misses: int
     improved: int = 0
     cost_m: float = math.nan
+    late: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -349,6 +353,8 @@ class _Search:
         self.nodes = nodes
         self.keep_tree = keep_tree
         self.expanded = self.generated = self.evaluated = self.dead_ends = 0
+        #: Horizon nodes found to have no recovery (or no viable child).
+        self.dead_end_ids: set[int] = set()
         self.stop = "open_empty"
         self.goal_id: int | None = None
         self.best_id, self.best_rank = 0, (0, nodes.pose[0][3])
@@ -785,7 +791,7 @@ class Planner:
     # ------------------------------------------------------------------ plan
 
     def plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None,
-             keep_tree: bool = False) -> Plan:
+             keep_tree: bool = False, realtime: bool = True) -> Plan:
         """Plan from ``state`` (at time ``t0_s``).
 
         Args:
@@ -794,6 +800,9 @@ class Planner:
             s_ref_m: unwrapped progress near the root [m] (closed roads: picks
                 the lap); default: the root's own station.
             keep_tree: also return the explored tree (for pictures).
+            realtime: stop the searches at ``timing.search_deadline_s``
+                after the call (False: no deadline, e.g. for the plan made
+                before the start, while the car waits).
 
         Returns:
             :class:`Plan` (``feasible`` False if no primitive from the root
@@ -809,9 +818,11 @@ class Planner:
         h_root = float(self.heuristic_m(s_root, state.v_mps, 0))
         run = _Search(nodes, keep_tree, costs.heuristic_weight)
         run.open.push(-1, costs.heuristic_weight * h_root, 0.0, 0)
-        self._search(run, s_root, state.psi_rad)
+        timing = self.config.timing
+        deadline = t_start + timing.search_deadline_s if realtime and timing.search_deadline_s > 0 else math.inf
+        self._search(run, s_root, state.psi_rad, max_batches=timing.max_batches or None, deadline=deadline)
         counts = [run.expanded, run.generated, run.evaluated]
-        improved = 0
+        improved, late = 0, run.stop == "late"
         cycle_cap = costs.cycle_max_batches if costs.cycle_max_batches > 0 else math.inf
         for weight in costs.improve_weights:
             if run.goal_id is None:
@@ -825,27 +836,48 @@ class Planner:
             run_w.open.push(-1, weight * h_root, 0.0, 0)
             self._search(run_w, s_root, state.psi_rad,
                          max_batches=int(batches_left),
-                         deadline=t_start + costs.improve_time_max_s if costs.improve_time_max_s > 0 else math.inf)
+                         deadline=min(deadline, t_start + costs.improve_time_max_s if costs.improve_time_max_s > 0
+                                      else math.inf))
             counts = [c + n for c, n in zip(counts, (run_w.expanded, run_w.generated, run_w.evaluated))]
+            late = late or run_w.stop == "late"
             if run_w.goal_id is not None and nodes_w.g[run_w.goal_id] < g_best:
                 run, nodes = run_w, nodes_w
                 improved += 1
-        chain = nodes.path_to(run.chosen)
+        chosen, tail_safe = run.chosen, True
+        if self.active_terminal.failsafe_enabled and run.goal_id is None and chosen > 0:
+            # no safe horizon node was found: the best partial plan with a recovery
+            chosen, tail_safe = self._safe_partial(run)
+        chain = nodes.path_to(chosen)
         plan = self._assemble(state, t0_s, s_root, chain, nodes)
-        if self.active_terminal.failsafe_enabled and run.goal_id is None and chain:
-            # no safe horizon node was found: is the best partial plan safe?
-            plan = dataclasses.replace(plan, tail_safe=self.has_recovery(nodes.pose[chain[-1]],
-                                                                         nodes.start[chain[-1]]))
+        if not tail_safe:
+            plan = dataclasses.replace(plan, tail_safe=False)
         self._last = (_Resumable(run, state, t0_s, s_root, chain)
                       if run.goal_id is not None else None)
         plan = self._maybe_refined(plan, t_start)
         tree = run.tree(len(lib.check_idx) + 1) if keep_tree else None
         stats = PlanStats(*counts, 1e3 * (time.perf_counter() - t_start), len(chain), run.stop,
                           lib.cache_hits - hits0, lib.cache_misses - miss0, improved,
-                          float(nodes.g[run.chosen]))
+                          float(nodes.g[chosen]), late)
         log.debug("plan: depth %d, %s, %d expanded, %d evaluated, %d dead-end goals, %.1f ms", len(chain),
                   run.stop, run.expanded, run.evaluated, run.dead_ends, stats.wall_time_ms)
         return dataclasses.replace(plan, tree=tree, stats=stats)
+
+    def _safe_partial(self, run: _Search) -> tuple[int, bool]:
+        """The end node of the plan of a search that selected no safe
+        horizon node, and whether it has a recovery: of the search's deepest
+        nodes, the furthest along the road (the search's own choice,
+        :attr:`_Search.chosen`, first) that has one, trying at most
+        ``terminal.failsafe_partial_candidates`` of them; else the search's
+        choice, without one. Horizon nodes the search already found without
+        a recovery count as tried, without trying them again."""
+        nodes, best = run.nodes, run.best_id
+        k, depth = self.active_terminal.failsafe_partial_candidates, nodes.depth[best]
+        same = (sorted((i for i in range(1, len(nodes)) if nodes.depth[i] == depth and i != best),
+                       key=lambda i: -nodes.pose[i][3]) if k > 1 else [])
+        for nid in ([best] + same)[:k]:
+            if nid not in run.dead_end_ids and self.has_recovery(nodes.pose[nid], nodes.start[nid]):
+                return nid, True
+        return best, False
 
     def _maybe_refined(self, plan: Plan, t_start: float) -> Plan:
         """``plan`` refined when the refinement is on, the plan reaches the
@@ -960,7 +992,9 @@ class Planner:
         The heuristic's weight and the cost bound are the run's
         (:class:`_Search`). ``max_batches``: stop (``batches``) once the search
         has computed this many primitive batches (cache misses).
-        ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s].
+        ``deadline``: stop (``late``) at this ``time.perf_counter()`` [s],
+        once the search has closed at least one node (a first search late
+        from the start still has its root's children).
         ``budget``: stop (``budget``) when ``run.expanded`` reaches it
         (default ``timing.max_expansions``)."""
         k_hor = self.config.timing.horizon_primitives
@@ -977,7 +1011,7 @@ class Planner:
             if lib.cache_misses >= miss_limit:
                 run.stop = "batches"
                 break
-            if deadline < math.inf and time.perf_counter() >= deadline:
+            if deadline < math.inf and run.expanded > 0 and time.perf_counter() >= deadline:
                 run.stop = "late"
                 break
             cell, nid, _ = run.open.pop()
@@ -990,11 +1024,13 @@ class Planner:
                 if (self.active_terminal.goal_lookahead
                         and not self._has_viable_child(nodes.pose[nid], nodes.start[nid], prune_env)):
                     run.dead_ends += 1
+                    run.dead_end_ids.add(nid)
                     run.expanded += 1                   # the look-ahead costs about one expansion
                     continue
                 if (self.active_terminal.failsafe_enabled
                         and not self.has_recovery(nodes.pose[nid], nodes.start[nid])):
                     run.dead_ends += 1
+                    run.dead_end_ids.add(nid)
                     run.expanded += 1                   # counted like an expansion against the budget
                     continue
                 run.stop, run.goal_id = "horizon", nid

@@ -12,6 +12,8 @@ timing:                        # time discretisation and node budget
   replan_period_s: 0.8         # [s] T_rep, time between replanning cycles (paper: 0.8)
   planning_time_s: 0.8         # [s] T_plan, plan from the state predicted this far ahead (<= T_rep)
   max_expansions: 1000         # [-] N_timeout, node budget (closed nodes) per search (paper: 600)
+  max_batches: 0               # [-] primitive batches (cache misses) the first search may compute (0 = no bound)
+  search_deadline_s: 0.55      # [s] wall-clock deadline of a cycle's searches (0 = none): every cycle within T_rep; a lap on which it fires (late_plans > 0) depends on the machine
 
 grid:                          # hybrid A* grid cells
   cell_s_m: 3.0                # [m] along the road
@@ -118,6 +120,7 @@ terminal:                      # terminal viability at the horizon: the search e
   failsafe_depth: 2            # [-] primitives of the recovery chain at most
   failsafe_breadth: 6          # [-] calmest children followed per level
   failsafe_beta_max_rad: 0.15  # [rad]
+  failsafe_partial_candidates: 4  # [-] a search without a safe horizon node returns the deepest, furthest node with a recovery among this many of its deepest (1 = the deepest alone)
   goal_lookahead: false          # a horizon node is the goal only if one of its children stays on the road
 
 road:                          # the road as the search sees it

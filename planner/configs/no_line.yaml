@@ -6,3 +6,7 @@ base: default
 
 costs:
   w_line_m_per_m2: 0.0
+timing:
+  search_deadline_s: 0.0       # nor the cycle's deadline, newer (docs/planner.md, "The cycle's deadline")
+terminal:
+  failsafe_partial_candidates: 1  # nor the recovery search among a partial plan's deepest nodes, new with it

@@ -8,3 +8,7 @@ costs:
   improve_weights: []
   prune_obstacles: false       # nor the obstacle gates (planner/road/gates.py), also new that day
   w_line_m_per_m2: 0.0         # nor the line guidance (planner/road/racing_line.py)
+timing:
+  search_deadline_s: 0.0       # nor the cycle's deadline, newer (docs/planner.md, "The cycle's deadline")
+terminal:
+  failsafe_partial_candidates: 1  # nor the recovery search among a partial plan's deepest nodes, new with it

@@ -28,6 +28,7 @@ from planner.road import footprint_clearance, load_road, straight_road
 from planner.road.obstacle_constraints import (DiscCover, choose_sides, clearance_rows, piece_parameters,
                                                signed_distance)
 from planner.road.obstacles import ConvexPiece, parse_obstacles, rectangle_piece_distance
+from machine_free import machine_free
 
 S = SpatialState
 CONE_S_M = 30.0
@@ -228,7 +229,6 @@ def test_the_refinement_keeps_clear_of_a_cone_it_would_cut_through(manifold, veh
     refinement on the road without the cone straightens the swerve through
     the cone's place; with the cone (the NLP with obstacle rows), the
     refined plan keeps clear of it and is still committed."""
-    from planner.config import load_planner_config
     from planner.drive import start_state
     from planner.refine import HorizonRefiner
     from planner.search import Planner
@@ -238,7 +238,7 @@ def test_the_refinement_keeps_clear_of_a_cone_it_would_cut_through(manifold, veh
     road = load_road(str(track))
     cone = parse_obstacles("test", [{"circle": {"s_m": 40.0, "d_m": 0.0, "radius_m": 0.25}}], road)
     road_c = road.with_obstacles(cone)
-    base = load_planner_config()
+    base = machine_free()
     cfg = base.overridden("test", {"refine": {"enabled": True, "search_time_max_s": 5.0, "max_iterations": 200,
                                               "max_wall_time_s": 5.0}})
     searcher = Planner(manifold, road_c, vehicle, gravel, base)

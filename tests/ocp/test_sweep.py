@@ -87,6 +87,8 @@ def test_two_task_sweep_rows_equal_direct_drives(swept, tracks, esm_cache):
     assert [r["track"] for r in rows] == ["short", "bend"]          # task order, whatever the finishing order
     for row, name in zip(rows, ("short", "bend")):
         res = drive_scenario(str(tracks[name]), 12.0, cache_dir=esm_cache)
+        # no search stopped on the deadline (these short roads plan fast), so both drives are the same
+        assert int(row["late_plans"]) == res.late_plans == 0
         assert row["status"] == res.status == "finished"
         assert row["completed"] == "true"
         assert float(row["finish_time_s"]) == res.finish_time_s          # bit for bit through the CSV

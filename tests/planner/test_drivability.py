@@ -12,6 +12,7 @@ from planner.drive import drive, start_state
 from planner.primitives import PrimitiveLibrary
 from planner.road import load_road
 from planner.search import Planner
+from machine_free import machine_free
 
 
 
@@ -72,7 +73,7 @@ def test_kept_children_of_a_drifting_start_respect_the_friction_circle(lib, mani
 def test_no_child_is_above_the_braking_envelope(manifold):
     veh, sur = load_vehicle(), load_surface()
     road = load_road("uturn")
-    pl = Planner(manifold, road, veh, sur, load_planner_config())
+    pl = Planner(manifold, road, veh, sur, machine_free())
     plan = pl.plan(start_state(road, 12.0))
     s_nodes, _ = road.to_frenet(plan.node_states[:, 0], plan.node_states[:, 1])
     over = pl.envelope_bound.overspeed_mps(s_nodes[1:], plan.node_states[1:, 3])
@@ -86,9 +87,9 @@ class ShortPlanner:
         self.inner, self.cycle, self.calls = inner, cycle, 0
         self.road, self.config, self.vehicle = inner.road, inner.config, inner.vehicle
 
-    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False):
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True):
         k, self.calls = self.calls, self.calls + 1
-        p = self.inner.plan(state, t0_s, s_ref_m, keep_tree)
+        p = self.inner.plan(state, t0_s, s_ref_m, keep_tree, realtime)
         if k == self.cycle and p.depth > 1:
             n = self.inner.config.timing.steps_per_primitive + 1
             p = dataclasses.replace(p, t_s=p.t_s[:n], states=p.states[:n], inputs=p.inputs[:n], s_m=p.s_m[:n],
@@ -99,7 +100,7 @@ class ShortPlanner:
 def test_a_shorter_new_plan_does_not_replace_the_committed_one(manifold):
     veh, sur = load_vehicle(), load_surface()
     road = load_road("uturn")
-    pl = Planner(manifold, road, veh, sur, load_planner_config())
+    pl = Planner(manifold, road, veh, sur, machine_free())
     res = drive(ShortPlanner(pl, 2), start_state(road, 12.0))
     assert res.kept_plans >= 1
     assert res.status == "finished" and res.on_road

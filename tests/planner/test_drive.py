@@ -15,24 +15,40 @@ from planner.drive import drive, start_state
 from planner.road import load_road
 from planner.search import PlanStats, Planner
 
+from machine_free import machine_free
+
 
 @pytest.fixture(scope="module")
 def planner(manifold):
+    """The U-turn planner, without the searches' deadline (plans compared
+    across drives must not depend on the machine)."""
     veh, sur = load_vehicle(), load_surface()
-    return Planner(manifold, load_road("uturn"), veh, sur, load_planner_config())
+    return Planner(manifold, load_road("uturn"), veh, sur, machine_free())
 
 
-class FlakyPlanner:
-    """Wraps a planner; returns no plan on the given cycles (0-based)."""
+class _Wrapped:
+    """A planner wrapped for a drive: :meth:`plan` numbers the calls
+    (cycles, 0-based) and hands each plan of the inner planner to
+    :meth:`change`."""
 
-    def __init__(self, inner, fail_cycles):
-        self.inner, self.fail, self.calls = inner, set(fail_cycles), 0
+    def __init__(self, inner, cycles):
+        self.inner, self.cycles, self.calls = inner, set(cycles), 0
         self.road, self.config, self.vehicle = inner.road, inner.config, inner.vehicle
 
-    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False):
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True):
         k, self.calls = self.calls, self.calls + 1
-        p = self.inner.plan(state, t0_s, s_ref_m, keep_tree)
-        if k in self.fail or (self.fail and min(self.fail) < 0 and k >= -min(self.fail)):
+        return self.change(k, self.inner.plan(state, t0_s, s_ref_m, keep_tree, realtime))
+
+    def change(self, k, p):
+        return p
+
+
+class FlakyPlanner(_Wrapped):
+    """Wraps a planner; returns no plan on the given cycles (0-based; -n:
+    every cycle from n on)."""
+
+    def change(self, k, p):
+        if k in self.cycles or (self.cycles and min(self.cycles) < 0 and k >= -min(self.cycles)):
             return dataclasses.replace(p, t_s=p.t_s[:1], states=p.states[:1], inputs=p.inputs[:1],
                                        s_m=p.s_m[:1], d_m=p.d_m[:1], node_states=p.node_states[:1],
                                        families=p.families[:0],
@@ -59,6 +75,37 @@ def test_drive_stops_cleanly_when_nothing_is_left(planner):
     # The car drove the whole first plan, then stopped.
     first = planner.plan(start_state(planner.road, 12.0))
     assert res.trajectory.t_s[-1] == pytest.approx(first.t_s[-1])
+
+
+class LatePlanner(_Wrapped):
+    """Wraps a planner; marks its plans on the given cycles as late (a
+    search stopped on the wall-clock deadline)."""
+
+    def change(self, k, p):
+        return dataclasses.replace(p, stats=dataclasses.replace(p.stats, late=True)) if k in self.cycles else p
+
+
+def test_drive_counts_the_cycles_whose_search_was_late(planner):
+    """``late_plans`` counts the cycles whose plan says a search stopped on
+    the deadline, and nothing else (0 on the same drive without them)."""
+    res = drive(LatePlanner(planner, {0, 3, 4}), start_state(planner.road, 12.0))
+    assert res.status == "finished" and res.late_plans == 3
+    assert drive(LatePlanner(planner, ()), start_state(planner.road, 12.0)).late_plans == 0
+
+
+def test_the_first_plan_is_made_without_the_deadline(manifold):
+    """The plan made before the start (the car waits for it) ignores
+    ``timing.search_deadline_s``; every later cycle keeps it. With a
+    deadline spent at once, the first plan reaches the horizon and is not
+    late; each later cycle's is late and one primitive deep."""
+    veh, sur = load_vehicle(), load_surface()
+    cfg = load_planner_config().replace(timing={"search_deadline_s": 1e-9})
+    planner = Planner(manifold, load_road("uturn"), veh, sur, cfg)
+    res = drive(planner, start_state(planner.road, 12.0), keep_plans=True)
+    first, later = res.plans[0], res.plans[1:]
+    assert not first.stats.late and first.depth == cfg.timing.horizon_primitives
+    assert later and all(p.stats.late and p.depth == 1 for p in later)
+    assert res.late_plans == res.replans - 1
 
 
 def _write(tmp_path, text):
@@ -139,6 +186,18 @@ def test_shipped_terminal_viability_is_default_plus_seven_values():
         "w_term_beta_m_per_rad2", "w_term_r_m_per_radps2", "w_term_course_m_per_rad2",
         "w_term_overspeed_m_per_mps2", "terminal_envelope_share", "terminal_lookahead_s")}
     assert _sections_except(tv, load_planner_config(), set()) == changed
+
+
+def test_shipped_no_deadline_is_the_default_without_the_deadline():
+    """``planner/configs/no_deadline.yaml`` changes only
+    ``timing.search_deadline_s`` (to 0, no deadline), as the tests' own
+    machine-free config does; the default has one, below T_rep."""
+    base = load_planner_config()
+    nd = load_planner_config(DEFAULT_CONFIG_PATH.parent / "no_deadline.yaml")
+    assert nd == base.replace(timing={"search_deadline_s": 0.0}) == machine_free()
+    assert 0.0 < base.timing.search_deadline_s < base.timing.replan_period_s
+    with pytest.raises(ConfigError, match="timing.search_deadline_s"):
+        base.replace(timing={"search_deadline_s": base.timing.replan_period_s})
 
 
 def test_overrides_follow_the_rules_of_a_variant_file():

@@ -93,7 +93,7 @@ class _Planner:
         self.surface, self.road, self.config, self.vehicle = surface, "road", "config", "car"
         self.calls = 0
 
-    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False):
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True):
         self.calls += 1
         return self.surface.D
 

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from esm.params import load_surface, load_vehicle
-from planner.config import load_planner_config
 from planner.drive import start_state
 from planner.road import Circle, footprint_clearance, load_road
 from planner.road.gates import ObstacleGates
 from planner.road.obstacles import parse_obstacles
 from planner.search import Planner
+from machine_free import machine_free
 
 A = 5.886                     # the friction limit D g on gravel [m/s^2]
 H, M = 1.0, 0.05              # half the car's width, the margin [m]
@@ -88,7 +88,7 @@ def test_the_search_drops_doomed_children_and_its_plan_clears_the_cone(manifold,
     plan keeps the margin from the cone at every output sample."""
     veh, sur = car
     road = cone_road(s_m=25.0)
-    cfg = load_planner_config()
+    cfg = machine_free()
     assert cfg.costs.prune_obstacles
     plans = {}
     for on in (True, False):

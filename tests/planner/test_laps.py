@@ -12,13 +12,14 @@ from planner.drive import drive, drive_scenario, start_state
 from planner.primitives import Family, StartKey
 from planner.road import load_road, road_from_segments, straight_road
 from planner.search import Planner
+from machine_free import machine_free
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_planner_config()
+    return machine_free()
 
 
 def test_transient_primitives_of_a_plan_reproduce_its_states(manifold, vehicle, gravel, cfg):

@@ -20,7 +20,6 @@ import shapely
 
 from esm.params import load_surface, load_vehicle
 from planner.__main__ import main as planner_main
-from planner.config import load_planner_config
 from planner.drive import drive, start_state
 from planner.errors import PlannerError, RoadError
 from planner.primitives import StartKey
@@ -29,6 +28,7 @@ from planner.road.loader import shipped_obstacle_files
 import planner.road.obstacles as obstacles_module
 from planner.road.obstacles import SweptCheck, parse_obstacles, rectangle_piece_distance
 from planner.search import Planner
+from machine_free import machine_free
 
 ROOT = Path(__file__).resolve().parents[2]
 WALL = Path(__file__).resolve().parent / "fixtures" / "obstacles" / "wall.yaml"
@@ -154,7 +154,7 @@ def test_no_accepted_child_touches_an_obstacle_at_any_integration_step(manifold,
     distances), and the test refuses only some of the children."""
     veh, sur = car
     road = load_road("uturn")
-    planner = Planner(manifold, road, veh, sur, load_planner_config())
+    planner = Planner(manifold, road, veh, sur, machine_free())
     plan = planner.plan(start_state(road, 12.0))
     rng = np.random.default_rng(0)
     accepted = refused = 0
@@ -358,7 +358,7 @@ def test_start_overlap_is_refused_by_the_drive_itself(manifold, car):
     road = load_road("uturn")
     planner = Planner(manifold, road.with_obstacles(parse_obstacles(
         "file.yaml", [{"circle": {"s_m": 2.0, "d_m": 0.5, "radius_m": 0.2}}], road)), veh, sur,
-        load_planner_config())
+        machine_free())
     with pytest.raises(PlannerError, match=r"file.yaml: obstacle 1 of 1 \(circle\): fields 's_m', 'd_m'"):
         drive(planner, start_state(road, 12.0))
 

@@ -8,11 +8,11 @@ import dataclasses
 import pytest
 
 from planner.__main__ import main
-from planner.config import load_planner_config
 from planner.drive import drive, start_state
 from planner.road import straight_road
 from planner.search import Planner
 from readonly import full_disk, read_only
+from machine_free import machine_free
 
 TRACK = "name: short\nwidth_m: 10.0\nclosed: false\nsegments:\n  - straight: {length_m: 25.0}\n"
 
@@ -44,9 +44,9 @@ class FailsAfterFirst:
         self.inner, self.calls = inner, 0
         self.road, self.config, self.vehicle = inner.road, inner.config, inner.vehicle
 
-    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False):
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True):
         self.calls += 1
-        p = self.inner.plan(state, t0_s, s_ref_m, keep_tree)
+        p = self.inner.plan(state, t0_s, s_ref_m, keep_tree, realtime)
         return p if self.calls == 1 else dataclasses.replace(p, t_s=p.t_s[:1], states=p.states[:1],
                                                               inputs=p.inputs[:1], s_m=p.s_m[:1], d_m=p.d_m[:1],
                                                               node_states=p.node_states[:1], families=p.families[:0])
@@ -56,7 +56,7 @@ def test_blocked_drive_says_where(manifold, vehicle, gravel):
     """Every cycle after the first finds no plan: the car drives the first
     plan to its end and the drive stops there, saying where."""
     road = straight_road(150.0, 10.0)
-    inner = Planner(manifold, road, vehicle, gravel, load_planner_config())
+    inner = Planner(manifold, road, vehicle, gravel, machine_free())
     first = inner.plan(start_state(road, 12.0))
     res = drive(FailsAfterFirst(inner), start_state(road, 12.0))
     assert res.status == "no_plan" and res.failed_plans >= 1

@@ -9,11 +9,11 @@ import pytest
 
 from esm.params import load_surface, load_vehicle
 from planner.__main__ import build_parser
-from planner.config import load_planner_config
 from planner.drive import DriveProgress, drive, start_state
 from planner.progress import TaskProgress, bar_enabled, drive_progress
 from planner.road import load_road
 from planner.search import Planner
+from machine_free import machine_free
 
 
 #: A short open road (66.18 m: 20 m, a 60 deg left arc of 25 m radius, 20 m):
@@ -32,7 +32,7 @@ def test_drive_calls_progress_once_per_cycle_up_to_the_lap_length(manifold, tmp_
     (tmp_path / "short_bend.yaml").write_text(SHORT_BEND)
     road = load_road(tmp_path / "short_bend.yaml")
     assert road.finish_s_m == pytest.approx(40.0 + 25.0 * np.pi / 3.0)
-    planner = Planner(manifold, road, load_vehicle(), load_surface(), load_planner_config())
+    planner = Planner(manifold, road, load_vehicle(), load_surface(), machine_free())
     seen: list[DriveProgress] = []
     res = drive(planner, start_state(road, 12.0), progress=seen.append)
     assert res.status == "finished" and res.replans >= 5

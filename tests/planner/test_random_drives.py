@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from planner.config import load_planner_config
 from planner.fuzz.checks import drive_case
 from planner.road import random_tracks as rt
 from strategies import tracks
+from machine_free import machine_free
 
 DRIVES = settings(max_examples=2, derandomize=True, deadline=None, database=None,
                   suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow,
@@ -24,7 +24,7 @@ DRIVES = settings(max_examples=2, derandomize=True, deadline=None, database=None
 
 @pytest.fixture(scope="module")
 def config():
-    return load_planner_config()
+    return machine_free()
 
 
 def _check(outcome):

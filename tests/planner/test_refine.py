@@ -15,6 +15,7 @@ from planner.refine import FALLBACK_REASONS, HorizonRefiner, cell_coefficients, 
 from planner.primitives import Family
 from planner.road import load_road
 from planner.search import Planner
+from machine_free import machine_free
 
 S, U = StateIndex, InputIndex
 
@@ -22,7 +23,7 @@ S, U = StateIndex, InputIndex
 def _config(**refine):
     """Refinement on; the search-time rule ('late') off unless given, since
     on a loaded machine any search can take longer than its default."""
-    base = load_planner_config()
+    base = machine_free()
     return base.overridden("test", {"refine": {"enabled": True, "search_time_max_s": 5.0, **refine}})
 
 
@@ -31,7 +32,7 @@ def uturn_pair(manifold, vehicle, gravel):
     """The U-turn's first cycle searched alone, the refining planner, and
     the U-turn driven with refinement (every cycle's plan kept)."""
     road = load_road("uturn")
-    plain = Planner(manifold, road, vehicle, gravel, load_planner_config())
+    plain = Planner(manifold, road, vehicle, gravel, machine_free())
     refining = Planner(manifold, road, vehicle, gravel, _config())
     start = start_state(road, 12.0)
     result = drive(refining, start, keep_plans=True)
@@ -138,7 +139,7 @@ def test_refining_at_top_speed_on_a_straight_changes_nothing(manifold, vehicle, 
     track.write_text("name: long_straight\nwidth_m: 10\nclosed: false\nsegments:\n  - straight: {length_m: 400}\n")
     road = load_road(str(track))
     start = start_state(road, vehicle.v_max_mps, s_m=10.0)
-    plain = Planner(manifold, road, vehicle, gravel, load_planner_config()).plan(start)
+    plain = Planner(manifold, road, vehicle, gravel, machine_free()).plan(start)
     plan = Planner(manifold, road, vehicle, gravel, _config()).plan(start)
     assert plan.refinement.status == "no_gain"
     assert abs(plan.refinement.gain_m) < 0.01

@@ -6,11 +6,11 @@ import pytest
 
 from esm.model import StateIndex
 from esm.params import load_surface, load_vehicle
-from planner.config import load_planner_config
 from planner.drive import start_state
 from planner.primitives import Family
 from planner.road import load_road, straight_road
 from planner.search import OpenList, Planner
+from machine_free import machine_free
 
 S = StateIndex
 
@@ -18,7 +18,7 @@ S = StateIndex
 @pytest.fixture(scope="module")
 def setup(manifold):
     veh, sur = load_vehicle(), load_surface()
-    return veh, sur, manifold, load_planner_config()
+    return veh, sur, manifold, machine_free()      # the answers must not depend on the machine
 
 
 @pytest.fixture(scope="module")
@@ -326,6 +326,83 @@ def test_improvement_search_past_its_backstop_keeps_the_first_plan(setup, first_
     a, b = first_search_planner.plan(st), late.plan(st)
     assert b.stats.improved == 0
     assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
+
+
+def test_a_first_search_past_its_deadline_returns_its_deepest_partial_plan(setup, first_search_planner):
+    """``timing.search_deadline_s``: with a deadline spent at once, the first
+    search still closes its root, then stops (``late``, flagged in the
+    stats) with a one-primitive plan that stays on the road; without the
+    deadline the same root reaches the horizon and is not late."""
+    veh, sur, m, cfg = setup
+    road = first_search_planner.road
+    late = Planner(m, road, veh, sur, cfg.replace(timing={"search_deadline_s": 1e-9},
+                                                  costs={"improve_weights": (1.2,), "w_line_m_per_m2": 0.0}))
+    st = start_state(road, 12.0)
+    p, free = late.plan(st), first_search_planner.plan(st)
+    assert p.stats.late and p.stats.stop_reason == "late" and p.stats.nodes_expanded == 1
+    assert p.feasible and p.depth == 1 and p.stats.improved == 0
+    on = road.footprint_on_road(p.state(S.X), p.state(S.Y), p.state(S.PSI), veh.length_m, veh.width_m, s_hint=p.s_m)
+    assert np.all(on)
+    assert not free.stats.late and free.stats.stop_reason == "horizon"
+    assert free.depth == cfg.timing.horizon_primitives
+
+
+@pytest.mark.parametrize("candidates", [1, 3])
+def test_a_search_without_a_safe_horizon_node_returns_a_deepest_node_with_a_recovery(setup, monkeypatch, candidates):
+    """``terminal.failsafe_partial_candidates``: a search stopped on its node
+    budget (10 nodes, short of the horizon) checks its deepest, furthest
+    node for a recovery, then, with more candidates, the next deepest ones
+    furthest first. Here only the second node tried has one (the check is
+    replaced): with 1 candidate the plan is the search's choice, unsafe;
+    with 3 it ends at that second node, as deep, not further along, safe."""
+    veh, sur, m, cfg = setup
+    road = load_road("uturn")
+    planner = Planner(m, road, veh, sur, cfg.replace(timing={"max_expansions": 10},
+                                                     costs={"improve_weights": ()},
+                                                     terminal={"failsafe_partial_candidates": candidates}))
+    tried = []
+
+    def second_is_safe(pose, key):
+        tried.append(pose)
+        return len(tried) == 2
+
+    st = start_state(road, 12.0)
+    choice = planner.plan(st)                  # the real check, before the replacement
+    monkeypatch.setattr(planner, "has_recovery", second_is_safe)
+    p = planner.plan(st)
+    assert p.stats.stop_reason == "budget" and 1 <= p.depth < cfg.timing.horizon_primitives
+    assert p.depth == choice.depth
+    if candidates == 1:
+        assert len(tried) == 1 and not p.tail_safe
+        assert np.array_equal(p.node_states[-1], choice.node_states[-1])
+    else:
+        assert len(tried) == 2 and p.tail_safe
+        assert tried[1][3] <= tried[0][3]                   # furthest first
+        assert p.s_m[-1] == pytest.approx(tried[1][3], abs=0.5)
+        assert not np.array_equal(p.node_states[-1], choice.node_states[-1])
+
+
+def test_first_search_batch_bound_stops_it_at_that_many_batches(setup):
+    """``timing.max_batches`` bounds the first search's primitive batches
+    (cold caches, so the counts are the same every run): bounded at half of
+    what the free search computed, it stops on ``batches`` short of the
+    horizon; bounded above it, the plan is the free search's bit for bit."""
+    veh, sur, m, cfg = setup
+    road = load_road("uturn")
+    st = start_state(road, 12.0)
+
+    def plan(n):
+        return Planner(m, road, veh, sur, cfg.replace(timing={"max_batches": n},
+                                                      costs={"improve_weights": (), "w_line_m_per_m2": 0.0})).plan(st)
+
+    free = plan(0)
+    assert free.stats.stop_reason == "horizon" and free.stats.cache_misses > 20
+    half = plan(free.stats.cache_misses // 2)
+    assert half.stats.stop_reason == "batches" and not half.stats.late
+    assert free.stats.cache_misses // 2 <= half.stats.cache_misses < free.stats.cache_misses
+    assert half.feasible and half.depth < free.depth
+    loose = plan(free.stats.cache_misses + 1)
+    assert np.array_equal(loose.states, free.states) and np.array_equal(loose.inputs, free.inputs)
 
 
 def test_an_alternative_leaves_the_failing_primitive_then_the_one_before(setup):

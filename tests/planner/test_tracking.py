@@ -158,7 +158,9 @@ def _cli_drive(tmp_path, monkeypatch, name, *extra):
 
     monkeypatch.setattr(planner.plots, "save_all", lambda *a, **k: [])
     out = tmp_path / name
-    code = main(["drive", "--track", "uturn", "--out", str(out), *extra])
+    cfg = tmp_path / "machine_free.yaml"       # the searches' deadline off: the same plans on any machine
+    cfg.write_text("base: default\ntiming:\n  search_deadline_s: 0.0\n")
+    code = main(["drive", "--track", "uturn", "--config", str(cfg), "--out", str(out), *extra])
     return code, out
 
 
