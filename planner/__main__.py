@@ -90,7 +90,7 @@ def _run_drive(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from planner.config import load_planner_config
+    from planner.config import load_planner_config, shipped_or_file
     from planner.drive import drive_scenario
     from planner.errors import PlannerError
     from planner.plant import load_plant
@@ -98,6 +98,8 @@ def _run_drive(args: argparse.Namespace) -> int:
 
     # Validate everything before any file is written.
     road = load_road(args.track, obstacles=args.obstacles)
+    if args.config is not None:
+        args.config = str(shipped_or_file(args.config))
     config = load_planner_config(args.config)
     vehicle, surface = _car_and_surface(args)
     plant = load_plant(args.plant).on_nominal(vehicle, surface)
@@ -206,7 +208,8 @@ def _add_drive(subparsers) -> None:
     p.add_argument("--s0", type=float, default=0.0, metavar="M",
                    help="start arc length on the centreline [m] (default 0); a closed lap ends there again")
     p.add_argument("--laps", type=int, default=1, metavar="N", help="laps of a closed track (default 1)")
-    p.add_argument("--config", metavar="FILE", help="planner config YAML (default planner/configs/default.yaml); a file may "
+    p.add_argument("--config", metavar="NAME|FILE", help="planner config YAML, or the name of a shipped one in "
+                        "planner/configs (e.g. no_deadline; default planner/configs/default.yaml); a file may "
                         "start with 'base: default' and give only the keys it changes")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/drive/<track>)")
     p.add_argument("--plant", default="ideal", metavar="NAME|FILE",

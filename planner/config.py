@@ -26,6 +26,17 @@ from esm.common.strict_yaml import Field, check_mapping, check_value, field, loa
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
+
+
+def shipped_or_file(arg: str | Path) -> Path:
+    """The planner config file ``arg`` names: the file itself, or, for a
+    bare name that is no file (``no_deadline``), the shipped
+    ``planner/configs/<name>.yaml`` when there is one (else ``arg`` as a
+    path, for the loader's error)."""
+    p = Path(arg).expanduser()
+    if not p.is_file() and not p.suffix and (CONFIG_DIR / f"{arg}.yaml").is_file():
+        return CONFIG_DIR / f"{arg}.yaml"
+    return p
 BASE_KEY = "base"
 """Top-level key of a variant file naming the file it overrides."""
 

@@ -202,13 +202,11 @@ def _resolve_obstacles(arg: str | Path | None) -> tuple[str | None, str]:
 
 def _resolve_config(arg: str | Path | None) -> tuple[str | None, str]:
     """(path or None, name) of a planner config: a file, or a name of ``planner/configs``."""
-    from planner.config import CONFIG_DIR
+    from planner.config import CONFIG_DIR, shipped_or_file
 
     if arg is None or str(arg) == DEFAULT_CONFIG_NAME:
         return None, DEFAULT_CONFIG_NAME
-    p = Path(arg).expanduser()
-    if not p.is_file() and not p.suffix and (CONFIG_DIR / f"{arg}.yaml").is_file():
-        p = CONFIG_DIR / f"{arg}.yaml"
+    p = shipped_or_file(arg)
     if not p.is_file():
         raise SweepError(f"{arg}: planner config not found (a file, or a name in {CONFIG_DIR})")
     return str(p.resolve()), p.stem

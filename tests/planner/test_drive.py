@@ -200,6 +200,19 @@ def test_shipped_no_deadline_is_the_default_without_the_deadline():
         base.replace(timing={"search_deadline_s": base.timing.replan_period_s})
 
 
+def test_a_config_argument_names_a_file_or_a_shipped_config(tmp_path):
+    """``--config`` takes a file, or the name of one in planner/configs; a
+    name that is neither stays a path, for the loader's error."""
+    from planner.config import CONFIG_DIR, shipped_or_file
+    own = tmp_path / "no_deadline"                 # a file of that name wins
+    own.write_text("base: default\n")
+    assert shipped_or_file("no_deadline") == CONFIG_DIR / "no_deadline.yaml"
+    assert shipped_or_file(str(own)) == own
+    assert shipped_or_file("nowhere") == Path("nowhere")
+    with pytest.raises(ConfigError, match="nowhere"):
+        load_planner_config(shipped_or_file("nowhere"))
+
+
 def test_overrides_follow_the_rules_of_a_variant_file():
     base = load_planner_config()
     cfg = base.overridden("cli", {"costs": {"heuristic_weight": 2}, "primitives": {"esm_speed_offsets_mps": [0, 0.5]}})
