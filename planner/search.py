@@ -133,9 +133,11 @@ class PlanStats:
         primitives_evaluated: children checked against the road.
         wall_time_ms: time of :meth:`Planner.plan` [ms].
         depth: primitives in the returned plan.
-        stop_reason: ``horizon``, ``open_empty`` or ``budget`` (of the search
-            whose plan is returned; an improvement search may also stop on
-            ``batches`` or ``late``, and then its plan is not returned).
+        stop_reason: ``horizon``, ``open_empty``, ``budget``, ``batches``
+            (``timing.max_batches``) or ``late`` (the cycle's deadline) of the
+            search whose plan is returned (an improvement search that stops
+            on ``batches`` or ``late`` has no plan, and the one before it is
+            returned).
         cache_hits, cache_misses: primitive-cache use during this search.
         improved: improvement searches (``costs.improve_weights``) whose
             plan replaced the plan before them.
