@@ -26,6 +26,8 @@ from esm.common.strict_yaml import Field, check_mapping, check_value, field, loa
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
+BASE_KEY = "base"
+"""Top-level key of a variant file naming the file it overrides."""
 
 
 def shipped_or_file(arg: str | Path) -> Path:
@@ -37,8 +39,6 @@ def shipped_or_file(arg: str | Path) -> Path:
     if not p.is_file() and not p.suffix and (CONFIG_DIR / f"{arg}.yaml").is_file():
         return CONFIG_DIR / f"{arg}.yaml"
     return p
-BASE_KEY = "base"
-"""Top-level key of a variant file naming the file it overrides."""
 
 
 def _is_multiple(a: float, b: float) -> bool:

@@ -466,13 +466,13 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     true_car = getattr(getattr(executor, "plant", None), "vehicle", None) if closed else None
     true_car = true_car if isinstance(true_car, Vehicle) else vehicle
 
-    def make_plan(state: State, t0: float, s_ref: float, cycle: int, fallback: State | None = None) -> Plan:
+    def make_plan(state: State, t0: float, s_ref: float, cycle: int, fallback: State | None = None,
+                  realtime: bool = True) -> Plan:
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
-        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback)
+        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback, realtime)
 
     # The first plan is made before the start, while the car waits: no deadline.
-    p0 = _make_plan(planner, counters, start, 0.0, s_start, 0, keep_plans and (tree_cycles is None or 0 in tree_cycles),
-                    keep_plans, realtime=False)
+    p0 = make_plan(start, 0.0, s_start, 0, realtime=False)
 
     cl_cfg = planner.config.closed_loop
     resume = getattr(planner, "alternative", None)
@@ -549,14 +549,12 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
     (the cycle's planning time is then both searches'). ``realtime``: the
     searches keep the cycle's deadline (``timing.search_deadline_s``;
     False for the plan made before the start)."""
-    p = (planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree) if realtime
-         else planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=False))
-    wall_ms = p.stats.wall_time_ms
-    late = bool(getattr(p.stats, "late", False))
+    p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
+    wall_ms, late = p.stats.wall_time_ms, p.stats.late
     if not p.feasible and fallback is not None:
-        q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree)
+        q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
         wall_ms += q.stats.wall_time_ms
-        late = late or bool(getattr(q.stats, "late", False))
+        late = late or q.stats.late
         if q.feasible:
             counters.reference += 1
             log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from the reference's",

@@ -354,7 +354,7 @@ class _Search:
         self.closed: set[int] = set()
         self.nodes = nodes
         self.keep_tree = keep_tree
-        self.expanded = self.generated = self.evaluated = self.dead_ends = 0
+        self.expanded = self.generated = self.evaluated = 0
         #: Horizon nodes found to have no recovery (or no viable child).
         self.dead_end_ids: set[int] = set()
         self.stop = "open_empty"
@@ -381,6 +381,11 @@ class _Search:
                 return True
             nid = parent[nid]
         return False
+
+    @property
+    def dead_ends(self) -> int:
+        """Horizon nodes selected and rejected (no recovery, or no viable child)."""
+        return len(self.dead_end_ids)
 
     @property
     def chosen(self) -> int:
@@ -1025,13 +1030,11 @@ class Planner:
             if nodes.depth[nid] >= k_hor:
                 if (self.active_terminal.goal_lookahead
                         and not self._has_viable_child(nodes.pose[nid], nodes.start[nid], prune_env)):
-                    run.dead_ends += 1
                     run.dead_end_ids.add(nid)
                     run.expanded += 1                   # the look-ahead costs about one expansion
                     continue
                 if (self.active_terminal.failsafe_enabled
                         and not self.has_recovery(nodes.pose[nid], nodes.start[nid])):
-                    run.dead_ends += 1
                     run.dead_end_ids.add(nid)
                     run.expanded += 1                   # counted like an expansion against the budget
                     continue
@@ -1040,14 +1043,14 @@ class Planner:
             run.expanded += 1
             if run.keep_tree:
                 run.closed_ids.append(nid)
-            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root, run.weight, run.bound_g)
+            self._expand(run, nid, prune_env, use_terminal, s_root, psi_root)
 
     def _expand(self, run: _Search, nid: int, prune_env: EnvelopeBound | None, use_terminal: bool,
-                s_root: float, psi_root: float, weight: float, bound_g: float = math.inf) -> None:
-        """Generate the children of node ``nid``, cost them (``weight``: the
-        heuristic's) and record those whose cost plus heuristic is below
-        ``bound_g``."""
-        nodes = run.nodes
+                s_root: float, psi_root: float) -> None:
+        """Generate the children of node ``nid``, cost them (with the run's
+        heuristic weight) and record those whose cost plus heuristic is
+        below the run's cost bound."""
+        nodes, weight, bound_g = run.nodes, run.weight, run.bound_g
         root = nodes.depth[nid] == 0
         n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
                                            self.active_costs.prune_lateral,
