@@ -139,7 +139,8 @@ def _run_drive(args: argparse.Namespace) -> int:
         "tracking": (result.tracking.summary() | {"unrealised_plans": result.unrealised_plans,
                                                   "reference_plans": result.reference_plans,
                                                   "alternative_plans": result.alternative_plans,
-                                                  "stress_waived_plans": result.stress_waived_plans}
+                                                  "stress_waived_plans": result.stress_waived_plans,
+                                                  "prefix_plans": result.prefix_plans}
                      if result.tracking is not None else None),
         "obstacles_file": args.obstacles, "obstacles": len(road.obstacles), "obstacle_free": result.obstacle_free,
         "obstacle_clearance_m": result.obstacle_clearance_m if math.isfinite(result.obstacle_clearance_m) else None,

@@ -202,6 +202,10 @@ class PrimitivesConfig:
         doc="largest rear-slip rate of every primitive and of a refined plan (a large value lifts the limit)")
     transient_beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                           doc="transient children ending with a larger |side-slip| are dropped")
+    transient_beta_peak_max_rad: float = field(
+        float, "rad", low=0.0, high=1.57,
+        doc="transient children whose |side-slip| exceeds this at any output sample are dropped (0 = no bound: "
+            "only the end's, transient_beta_max_rad)")
     transient_speed_margin_mps: float = field(
         float, "m/s", low=0.0, high=5.0,
         doc="transient children may go this far above the car's top speed v_max_mps (0: never above it); "
@@ -362,6 +366,11 @@ class ClosedLoopConfig:
                                           doc="the transient children's end |side-slip| bound for tracked plans "
                                               "(replaces primitives.transient_beta_max_rad where lower): the "
                                               "controller loses the deepest, fastest drifts")
+    transient_beta_peak_max_rad: float = field(
+        float, "rad", low=0.0, high=1.57,
+        doc="tracked plans: transient children whose |side-slip| exceeds this at any output sample are dropped "
+            "(replaces primitives.transient_beta_peak_max_rad where that is 0 or higher; 0 = leave it): below "
+            "beta_max_rad by the controller's overshoot, so that a plan's realisation keeps within beta_max_rad")
     beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                 doc="a plan whose realisation (the nominal car driven along it by the controller) "
                                     "reaches a larger |side-slip| anywhere is not committed")
@@ -387,6 +396,10 @@ class ClosedLoopConfig:
                                                "the switch (the controller is already steering the car back to "
                                                "it) and commit that plan if it passes every check; false = keep "
                                                "the committed reference, a failed cycle")
+    commit_prefix: bool = field(bool, doc="when the committed reference ends before the next switch and the new "
+                                          "plan's realisation fails on the nominal car, commit the plan up to the "
+                                          "last primitive boundary before the fault if that lasts longer than the "
+                                          "committed reference (false = keep the committed one until it runs out)")
     alternatives: int = field(int, "", low=0, high=16,
                               doc="when a plan's realisation fails (off the road, or beyond beta_max_rad), resume "
                                   "its search with the primitive where it failed blocked, and realise the next "

@@ -182,6 +182,12 @@ class DriveResult:
             whose realisation failed only on a stressed car
             (``closed_loop.stress_friction_share``), because the committed
             plan ended before the next switch (not counted as unrealised).
+        prefix_plans: closed loop: cycles that committed only the first
+            primitives of a plan whose realisation fails later on the
+            nominal car, up to the last primitive boundary before the
+            fault, because the committed plan ended before the next switch
+            and that prefix lasts longer (``closed_loop.commit_prefix``; not
+            counted as unrealised).
         late_plans: cycles in which a search stopped on the wall-clock
             deadline (``timing.search_deadline_s``, ``costs.improve_time_max_s``;
             :attr:`planner.search.PlanStats.late`): 0 means the lap does not
@@ -220,6 +226,7 @@ class DriveResult:
     reference_plans: int = 0
     alternative_plans: int = 0
     stress_waived_plans: int = 0
+    prefix_plans: int = 0
     late_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
@@ -316,6 +323,9 @@ class DriveCounters:
         stress_waived: closed loop: cycles that committed a plan whose
             realisation failed on a stressed car only, because the committed
             plan ended before the next switch.
+        prefix: closed loop: cycles that committed the fault-free prefix
+            of a plan whose realisation failed, because the committed plan
+            ended before the next switch.
         reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
@@ -336,6 +346,7 @@ class DriveCounters:
     reference: int = 0
     alternatives: int = 0
     stress_waived: int = 0
+    prefix: int = 0
     late: int = 0
 
 
@@ -501,8 +512,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         if status is not None:
             break
         t_now = float(ref.t_s[i_end])
-        if i_end >= ref.last and i_end < ref.i_now + n_rep:
-            status = "no_plan"          # nothing left to execute
+        if i_end >= ref.last:
+            status = "no_plan"          # nothing left to execute, nor to plan from
             break
         ref.i_now = i_end
         if t_now >= max_time_s:
@@ -514,7 +525,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
                 road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
                 reference_fallback=cl_cfg.reference_fallback,
                 alternative=make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None else None,
-                alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s)
+                alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
+                commit_prefix=cl_cfg.commit_prefix)
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
@@ -693,7 +705,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
             beta_max_rad: float, reference_fallback: bool = False,
             alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
-            alternatives_time_max_s: float = math.inf) -> None:
+            alternatives_time_max_s: float = math.inf, commit_prefix: bool = False) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -726,6 +738,16 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     cycle (its searches and realisations) has taken less than
     ``alternatives_time_max_s`` [s]; the first whose realisation passes is
     committed (``counters.alternatives``).
+
+    When the committed reference ends before the next cycle's switch
+    (within ``n_rep_next`` samples) and no plan passes, a plan whose
+    realisation fails only on a stressed car is committed whole
+    (``counters.stress_waived``), and with ``commit_prefix`` one whose
+    nominal realisation fails is committed up to the last primitive
+    boundary before its first fault, if that prefix ends after the
+    committed reference (``counters.prefix``): a reference the nominal car
+    drives on the road within the side-slip bound for longer beats running
+    out of one, and the next cycle replaces it.
 
     In closed loop a cycle's planning time (``counters.plan_time_ms``) is
     its searches' and its realisations' (both must be done before the
@@ -767,7 +789,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
 
                 real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok)
                 p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
-                bad, why, nominal_fine = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
+                bad, why, nominal_bad = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
+                nominal_fine = not np.any(nominal_bad)
                 counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_real)
                 if why is None:
                     break
@@ -789,6 +812,16 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                         log.info("cycle %d: the committed plan ends before the next switch; committed the plan "
                                  "the nominal car drives within the bounds", cycle)
                         break
+                    head = _fault_free_prefix(p, nominal_bad) if commit_prefix else None
+                    if ref.last - ref.i_now <= n_rep_next and head is not None and \
+                            head.t_s[-1] > ref.t_s[-1] + 1e-9:
+                        counters.prefix += 1
+                        waived = True
+                        log.info("cycle %d: the committed plan ends before the next switch; committed the plan's "
+                                 "first %d primitives, to %.2f s, before its realisation's fault", cycle,
+                                 head.depth, head.t_s[-1])
+                        p = head
+                        break
                     counters.unrealised += 1
                     log.info("cycle %d: kept the committed one", cycle)
                     return
@@ -801,13 +834,32 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
 
 
+def _fault_free_prefix(plan: Plan, nominal_bad: np.ndarray) -> Plan | None:
+    """``plan`` cut at its last primitive boundary before the first sample
+    where ``nominal_bad`` (N,) is True, as a plan without a fail-safe tail;
+    None when the fault lies in the first primitive (or there is none)."""
+    if plan.depth == 0 or not np.any(nominal_bad):
+        return None
+    m = (len(plan.t_s) - 1) // plan.depth
+    j = int(np.argmax(nominal_bad))
+    n = (j - 1) // m if j > 0 else 0                     # whole primitives before the fault's sample
+    if n < 1:
+        return None
+    end = n * m + 1
+    keys = plan.node_keys[:n + 1] if plan.node_keys is not None else None
+    return dataclasses.replace(plan, t_s=plan.t_s[:end], states=plan.states[:end], inputs=plan.inputs[:end],
+                               s_m=plan.s_m[:end], d_m=plan.d_m[:end], node_states=plan.node_states[:n + 1],
+                               families=plan.families[:n], tail_safe=False, node_keys=keys)
+
+
 def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
-                        beta_max_rad: float) -> tuple[np.ndarray, str | None, bool]:
+                        beta_max_rad: float) -> tuple[np.ndarray, str | None, np.ndarray]:
     """(N,) True at the samples of a realisation (``real``, as returned by
     :meth:`ClosedLoopExecutor.realise`) that are faults: |beta| above
     ``beta_max_rad`` on the nominal car or on any stressed car, or the
     nominal car's footprint off the road; why, for the log (None when
-    there is no fault); and whether the nominal car alone has no fault."""
+    there is no fault); and (N,) True where the nominal car alone has a
+    fault."""
     beta = np.abs(real.states[:, StateIndex.BETA])
     stressed = np.zeros(len(beta), dtype=bool)
     for x in real.stressed:
@@ -821,7 +873,7 @@ def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
         why = f"reaches |beta| > {beta_max_rad:.2f} rad on a car with a little more or less grip"
     elif np.any(off):
         why = "leaves the road"
-    return bad, why, not (np.any(beta > beta_max_rad) or np.any(off))
+    return bad, why, (beta > beta_max_rad) | off
 
 
 def _crossing_time(t: np.ndarray, s: np.ndarray, s_line: float) -> float:
@@ -876,7 +928,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
                        alternative_plans=counters.alternatives, stress_waived_plans=counters.stress_waived,
-                       late_plans=counters.late,
+                       prefix_plans=counters.prefix, late_plans=counters.late,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 
@@ -927,6 +979,9 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
         changes["delta_rate_max_radps"] = float(limit)
     if cl.transient_beta_max_rad < prim.transient_beta_max_rad:
         changes["transient_beta_max_rad"] = cl.transient_beta_max_rad
+    peak = prim.transient_beta_peak_max_rad
+    if cl.transient_beta_peak_max_rad > 0.0 and (peak == 0.0 or cl.transient_beta_peak_max_rad < peak):
+        changes["transient_beta_peak_max_rad"] = cl.transient_beta_peak_max_rad
     if cl.speed_margin_mps > prim.transient_speed_margin_mps:
         changes["transient_speed_margin_mps"] = cl.speed_margin_mps
     if cl.straight_slip_ramp and not prim.straight_slip_ramp:

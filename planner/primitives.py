@@ -667,8 +667,11 @@ class PrimitiveLibrary:
         veh = self.vehicle
         finite = np.isfinite(sm.xc_m).all(axis=1) & np.isfinite(sm.yc_m).all(axis=1) & np.isfinite(sm.v_end_mps)
         v_top = veh.v_max_mps + self.config.primitives.transient_speed_margin_mps
+        pc = self.config.primitives
         ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= v_top)
-              & (np.abs(sm.beta_end_rad) <= self.config.primitives.transient_beta_max_rad))
+              & (np.abs(sm.beta_end_rad) <= pc.transient_beta_max_rad))
+        if pc.transient_beta_peak_max_rad > 0.0:
+            ok &= sm.beta_absmax_rad <= pc.transient_beta_peak_max_rad
         return dataclasses.replace(sm, **{f.name: getattr(sm, f.name)[ok] for f in dataclasses.fields(sm)})
 
     def _between_checks(self, X: np.ndarray, Y: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -83,6 +83,7 @@ class TransientSummaries:
         delta_end_rad, lam_end: (C,) the held inputs (the targets).
         corner_x_m, corner_y_m: (C, 4K) the footprint's corners at the
             check sub-steps (as :class:`planner.primitives.PrimitiveBatch`).
+        beta_absmax_rad: (C,) largest |side-slip| over every output sample [rad].
     """
 
     xc_m: np.ndarray
@@ -99,6 +100,7 @@ class TransientSummaries:
     lam_end: np.ndarray
     corner_x_m: np.ndarray
     corner_y_m: np.ndarray
+    beta_absmax_rad: np.ndarray
 
 
 class PendingSummaries:
@@ -263,9 +265,10 @@ class TransientModel:
 
     def _functions(self) -> tuple[ca.Function, ca.Function]:
         """The rollout of one child, ``z (7) -> states (6, M+1)`` at every
-        output step, and its summary for the search, ``z (7) -> (11K + 7,)``:
+        output step, and its summary for the search, ``z (7) -> (11K + 8,)``:
         check poses (x, y, psi per check), end (v, beta, r), speed range,
-        stray and chord, and the corners at the checks (x, then y).
+        stray and chord, the corners at the checks (x, then y), and the
+        largest |beta| over the samples.
 
         RK4 steps of ``substeps`` output steps; between two RK4 nodes the
         output samples come from the cubic Hermite interpolant of the states
@@ -323,6 +326,10 @@ class TransientModel:
         veh = self.vehicle
         stray, chord = stray_and_chord(cols, self.check_stride, veh.length_m, veh.width_m)
         out += [v_lo, v_hi, stray, chord] + check_corners(cols, self.check_stride, veh.length_m, veh.width_m)
+        beta_peak = ca.fabs(cols[0][S.BETA])
+        for c in cols[1:]:
+            beta_peak = ca.fmax(beta_peak, ca.fabs(c[S.BETA]))
+        out.append(beta_peak)
         post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
         # The rollout: the steps in a row, from the start.
         z = ca.MX.sym("z", len(_ROLLOUT_INPUTS))
@@ -389,7 +396,7 @@ class TransientModel:
         returns at once; otherwise it is computed here."""
         dT, lT = self.reachable_targets(delta0_rad, lam0, delta_target_rad, lam_target)
         C, K = len(dT), self.steps // self.check_stride
-        n_out = 3 * K + 7 + 8 * K
+        n_out = 3 * K + 7 + 8 * K + 1
 
         def build(out: np.ndarray) -> TransientSummaries:          # out: (C, n_out), one child per row
             return TransientSummaries(
@@ -397,7 +404,8 @@ class TransientModel:
                 v_end_mps=out[:, 3 * K], beta_end_rad=out[:, 3 * K + 1], r_end_radps=out[:, 3 * K + 2],
                 v_min_mps=out[:, 3 * K + 3], v_max_mps=out[:, 3 * K + 4], stray_m=out[:, 3 * K + 5],
                 chord_m=out[:, 3 * K + 6], delta_end_rad=dT, lam_end=lT,
-                corner_x_m=out[:, 3 * K + 7:7 * K + 7], corner_y_m=out[:, 7 * K + 7:])
+                corner_x_m=out[:, 3 * K + 7:7 * K + 7], corner_y_m=out[:, 7 * K + 7:11 * K + 7],
+                beta_absmax_rad=out[:, 11 * K + 7])
 
         if C == 0:
             return PendingSummaries(build, np.zeros((0, n_out)))

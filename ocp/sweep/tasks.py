@@ -427,7 +427,7 @@ TRACKING_COLUMNS = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error
 
 def _tracking_columns(res: Any) -> dict[str, Any]:
     """The :data:`TRACKING_COLUMNS`, ``unrealised_plans``, ``reference_plans``,
-    ``alternative_plans`` and ``stress_waived_plans`` of a drive, and
+    ``alternative_plans``, ``stress_waived_plans`` and ``prefix_plans`` of a drive, and
     with a friction estimate ``D_scale_estimate`` and ``D_scale_planned``
     (none with perfect actuation: the cells stay empty)."""
     if res.tracking is None:
@@ -436,7 +436,8 @@ def _tracking_columns(res: Any) -> dict[str, Any]:
     out = {k: float(summary[k]) for k in TRACKING_COLUMNS} | {"unrealised_plans": int(res.unrealised_plans),
                                                                "reference_plans": int(res.reference_plans),
                                                                "alternative_plans": int(res.alternative_plans),
-                                                               "stress_waived_plans": int(res.stress_waived_plans)}
+                                                               "stress_waived_plans": int(res.stress_waived_plans),
+                                                               "prefix_plans": int(res.prefix_plans)}
     friction = res.tracking.friction
     if friction is not None:
         out |= {"D_scale_estimate": float(friction["D_scale_estimate"]),

@@ -69,6 +69,7 @@ primitives:                    # motion primitive families and their drivability
   delta_rate_max_radps: 3.0    # [rad/s] steering rate limit (a large value, e.g. 1000, lifts it)
   lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit
   transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
+  transient_beta_peak_max_rad: 0.0  # [rad] children beyond this |beta| at any sample are dropped (0 = no bound but the end's)
   transient_speed_margin_mps: 0.0  # [m/s] transient children may go this far above the car's top speed (0: never above it)
   transient_rk4_step_s: 0.04   # [s] RK4 step of the rollouts (output samples between nodes: cubic Hermite)
 
@@ -131,6 +132,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   extra_margin_m: 0.25         # [m] extra clearance after a plan's first primitive: room for the tracking error
   steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit
   transient_beta_max_rad: 1.0  # [rad] transient children ending beyond this |beta| are dropped (1.3 without a plant)
+  transient_beta_peak_max_rad: 1.2  # [rad] tracked plans: transient children beyond this |beta| at any sample are dropped (the realisation bound beta_max_rad less the controller's overshoot)
   speed_margin_mps: 0.5         # [m/s] tracked plans: transients may go this far above the top speed (the measured car can be a little faster than its plan)
   beta_max_rad: 1.3            # [rad] a plan whose realisation (as the controller would drive it) goes beyond is not committed
   straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)
@@ -138,6 +140,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
   improve_searches: false       # tracked plans: the first search only (with the improvement searches Oschersleben from s0 = 1846 m and, before the line guidance, BrandsHatch left the road under lagged)
   reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured: Oschersleben from s0 = 1846 m then left the road)
+  commit_prefix: true  # tracked plans: the committed reference ends before the next switch and the new plan's realisation fails later -> commit the plan up to the last primitive boundary before the fault, if that lasts longer
   alternatives: 0               # tracked plans: a plan the controller would take off the road or past beta_max_rad -> resume its search without the failing primitive, up to this many plans (0 = keep the committed one)
   alternative_expansions: 300   # [-] nodes a resumed search may close
   alternatives_time_max_s: 0.4  # [s] no further alternative once the cycle has taken this long

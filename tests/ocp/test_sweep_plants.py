@@ -39,7 +39,7 @@ TRACKING = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad
             "saturation_share")
 #: The columns added with plants.
 NEW = ("plant", "reason", "end_s_m") + TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans",
-                                                   "stress_waived_plans")
+                                                   "stress_waived_plans", "prefix_plans")
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_plant_column_distinguishes_rows(swept, track, esm_cache):
     assert len({row_key(r) for r in rows}) == 3 and len({t.key() for t in tasks}) == 3
     ideal, lagged, mismatch = rows
     assert all(ideal[c] == "" for c in TRACKING + ("unrealised_plans", "reference_plans", "alternative_plans",
-                                                   "stress_waived_plans"))
+                                                   "stress_waived_plans", "prefix_plans"))
     for r in (lagged, mismatch):
         assert all(float(r[c]) >= 0.0 for c in TRACKING) and int(r["unrealised_plans"]) >= 0
         assert int(r["reference_plans"]) >= 0 and int(r["alternative_plans"]) >= 0

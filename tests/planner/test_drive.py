@@ -478,3 +478,45 @@ def test_a_plan_only_a_stressed_car_cannot_follow_is_committed_when_the_committe
     res = drive(planner, start_state(road, 12.0), executor=_StressedCarSpins(1.0, 6.5))
     assert res.completed and res.on_road and res.failed_plans == 0
     assert res.stress_waived_plans == 1 and res.unrealised_plans == 6
+
+
+class _NominalCarFaultsLate(_OffsetPrediction):
+    """A closed-loop executor whose car follows the plan exactly, and whose
+    realisation of every plan with its root in [``t_from``, ``t_to``] [s]
+    puts the nominal car beyond the side-slip bound in the middle of the
+    plan's fifth primitive (3.6 s after its root)."""
+
+    def __init__(self, t_from, t_to):
+        super().__init__(math.inf, math.inf)
+        self.fault_from, self.fault_to = t_from, t_to
+
+    def realise(self, t_s, states, inputs, nominal_ok=None):
+        from planner.tracking import Realisation
+
+        x = np.array(states, dtype=float)
+        if self.fault_from <= float(t_s[0]) <= self.fault_to and len(x) > 4 * 40 + 20:
+            x[4 * 40 + 20, 4] = 1.5                          # StateIndex.BETA, past closed_loop.beta_max_rad
+        return Realisation(x, inputs)
+
+
+@pytest.mark.parametrize("commit_prefix", [True, False])
+def test_the_fault_free_prefix_of_a_plan_is_committed_when_the_committed_one_runs_out(planner, commit_prefix):
+    """Closed loop: every plan with its root at 1.0-6.5 s fails its
+    realisation on the nominal car in its fifth primitive, so the first
+    plan (to 6.4 s) runs on. With ``closed_loop.commit_prefix``, the cycle
+    whose switch it would not outlast by a cycle commits the new plan's
+    first four primitives, the fault-free part, which lasts longer
+    (``prefix_plans``; the sample of the fault is never committed), and the
+    lap finishes on the road. Without it the first plan runs out and the
+    drive ends ``no_plan``."""
+    road = planner.road
+    cfg = planner.config.replace(closed_loop={"commit_prefix": commit_prefix})
+    p = Planner(planner.manifold, road, planner.vehicle, planner.surface, cfg)
+    res = drive(p, start_state(road, 12.0), executor=_NominalCarFaultsLate(1.0, 6.5))
+    assert res.failed_plans == 0 and res.stress_waived_plans == 0
+    if commit_prefix:
+        assert res.completed and res.on_road and res.prefix_plans >= 1
+        assert np.max(np.abs(res.trajectory.beta_rad)) < 1.3
+    else:
+        assert res.status == "no_plan" and res.prefix_plans == 0
+    print(res.status, res.prefix_plans, res.unrealised_plans, res.finish_time_s)

@@ -205,3 +205,32 @@ def test_a_start_just_above_top_speed_has_children_for_a_tracked_car(lib, tracke
     margin = tracked_lib.config.primitives.transient_speed_margin_mps
     assert margin == 0.5 and np.count_nonzero(b.family == Family.TRANSIENT) > 10
     assert np.all(b.v_mps <= lib.vehicle.v_max_mps + margin + 1e-9)
+
+
+
+def test_a_tracked_car_drops_transients_drifting_past_the_peak_bound(manifold, lib, tracked_lib):
+    """A left-hand drift at beta -0.9 rad, 14 m/s: some transients swing
+    their side-slip past 1.2 rad within the primitive and still end within
+    the end bound. The tracked library (``closed_loop.transient_beta_peak_max_rad``
+    = 1.2 rad) drops exactly those: its transients are those of the same
+    library without the peak bound whose largest |beta| over every output
+    sample is at most 1.2 rad. The plain library's peak bound is off (0)."""
+    import dataclasses
+
+    peak = tracked_lib.config.primitives.transient_beta_peak_max_rad
+    assert peak == 1.2 and lib.config.primitives.transient_beta_peak_max_rad == 0.0
+    cfg = tracked_lib.config
+    free = PrimitiveLibrary(manifold, tracked_lib.vehicle, tracked_lib.surface, dataclasses.replace(
+        cfg, primitives=dataclasses.replace(cfg.primitives, transient_beta_peak_max_rad=0.0)))
+    k = StartKey(14.0, -0.9, 1.0, 0.3, 1.0)
+
+    def transients(lb):
+        b = lb.batch(k)
+        idx = np.flatnonzero(b.family == Family.TRANSIENT)
+        peaks = [float(np.max(np.abs(lb.fine(k, int(i)).beta_rad))) for i in idx]
+        return {(float(b.delta_rad[i]), float(b.lam[i])): p for i, p in zip(idx, peaks)}
+
+    bounded, unbounded = transients(tracked_lib), transients(free)
+    assert any(p > peak for p in unbounded.values()), "the start should have children past the bound"
+    assert bounded and set(bounded) == {u for u, p in unbounded.items() if p <= peak}
+    assert max(bounded.values()) <= peak

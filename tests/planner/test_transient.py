@@ -134,6 +134,7 @@ def test_summaries_are_the_rollouts_at_the_checks(vehicle, gravel):
     np.testing.assert_array_equal(sm.psic_rad, ro.states[:, ci, S.PSI])
     np.testing.assert_array_equal(sm.beta_end_rad, ro.states[:, -1, S.BETA])
     np.testing.assert_array_equal(sm.v_min_mps, ro.states[:, :, S.V].min(axis=1))
+    np.testing.assert_array_equal(sm.beta_absmax_rad, np.abs(ro.states[:, :, S.BETA]).max(axis=1))
     lib = PrimitiveLibrary.__new__(PrimitiveLibrary)          # only the geometry of the stray rule
     lib.vehicle, lib.check_stride, lib.check_idx = vehicle, stride, ci
     stray, chord = lib._between_checks(ro.states[:, :, S.X], ro.states[:, :, S.Y], ro.states[:, :, S.PSI])
