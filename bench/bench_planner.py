@@ -1,6 +1,7 @@
 """Planning-time benchmark of the hybrid A* planner (paper settings: 8 x 0.8 s
 horizon, T_rep 0.8 s). Drives each track a few times and prints the median,
-p95 and max planning time per cycle (each the median over the runs) as
+p95 and max planning time per replanning cycle (each the median over the
+runs; the plan made before the start, while the car waits, apart) as
 ratios to the targets (median 50 ms, p95 200 ms, max T_rep = 800 ms), the
 lap time, the cycles whose search stopped on the deadline
 (``timing.search_deadline_s``; their laps depend on the machine), and the
@@ -72,13 +73,14 @@ def main() -> None:
     for track in args.tracks:
         road = load_road(track)
         v0 = 13.0 if road.closed else 12.0
-        med, p95, mx, times, walls, late = [], [], [], [], [], []
+        med, p95, mx, times, walls, late, first = [], [], [], [], [], [], []
         for _ in range(args.runs):
             planner = Planner(m, road, veh, sur, cfg, compiled=not args.no_compile)   # cold primitive cache
             t0 = time.perf_counter()
             res = drive(planner, start_state(road, v0))
             walls.append(time.perf_counter() - t0)
-            pt = res.plan_time_ms
+            pt = res.cycle_time_ms                   # the replanning cycles
+            first.append(res.first_plan_ms)
             med.append(np.median(pt)); p95.append(np.percentile(pt, 95)); mx.append(pt.max())
             times.append(res.finish_time_s if res.finish_time_s is not None else float("nan"))
             late.append(res.late_plans)
@@ -87,7 +89,8 @@ def main() -> None:
               f"plan time median {M:6.1f} ms ({M / TARGET_MEDIAN_MS:.2f} x target), "
               f"p95 {P:6.1f} ms ({P / TARGET_P95_MS:.2f} x), max {X:6.1f} ms ({X / target_max:.2f} x T_rep) | "
               f"drive wall {np.median(walls):.1f} s (runs: median {', '.join(f'{v:.0f}' for v in med)} ms; "
-              f"late cycles {', '.join(str(n) for n in late)}; laps {', '.join(f'{t:.2f}' for t in times)} s)")
+              f"late cycles {', '.join(str(n) for n in late)}; laps {', '.join(f'{t:.2f}' for t in times)} s; "
+              f"the plan before the start {np.median(first):.0f} ms, not a cycle)")
 
 
 if __name__ == "__main__":

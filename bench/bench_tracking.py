@@ -45,7 +45,7 @@ def main() -> None:
             print(f"{'':>16}control step p50 {med['control_step_ms_p50']:.2f} ms, p99 {med['control_step_ms_p99']:.2f} ms;"
                   f" Riccati per plan median {med['riccati_ms_median']:.0f} ms, max {med['riccati_ms_max']:.0f} ms"
                   f" (medians of {len(tk)} runs)")
-            cyc = [np.asarray(r.plan_time_ms) for r in runs]
+            cyc = [r.cycle_time_ms for r in runs]               # the replanning cycles
             print(f"{'':>16}planning cycle (searches and realisations) median "
                   f"{np.median([np.median(c) for c in cyc]):.0f} ms, p95 "
                   f"{np.median([np.percentile(c, 95) for c in cyc]):.0f} ms, max "

@@ -32,6 +32,7 @@ from esm.common.atomic_write import write_bytes, write_json, write_text
 from ocp import corners as corners_mod
 from ocp.optimize import MeshStudy, mesh_study, scenario, solve
 from ocp.result import OcpResult
+from planner.drive import replanning_times_ms
 from planner.road import RoadLike
 
 log = logging.getLogger(__name__)
@@ -109,7 +110,7 @@ class Comparison:
     def summary(self) -> dict[str, Any]:
         """JSON-ready figures of both (units in the keys)."""
         d, o = self.drive, self.ocp
-        pt = np.asarray(d.plan_time_ms, dtype=float)
+        pt = replanning_times_ms(d.plan_time_ms)
         rows = self.corner_rows()
         return {
             "track": str(self.road.name),
@@ -154,7 +155,7 @@ class Comparison:
         """The planner's figures of this comparison (for the refined drive of
         another): lap, ratio, cycles, refinement counters, corners."""
         d = self.drive
-        pt = np.asarray(d.plan_time_ms, dtype=float)
+        pt = replanning_times_ms(d.plan_time_ms)
         rows = self.corner_rows()
         return {"planner_time_s": self.planner_time_s, "ratio": self.ratio, "planner_status": str(d.status),
                 "planner_on_road": bool(d.on_road), "planner_replans": int(d.replans),

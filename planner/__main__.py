@@ -120,7 +120,7 @@ def _run_drive(args: argparse.Namespace) -> int:
         result = drive_scenario(args.track, v0, laps=args.laps, config_path=args.config, keep_plans=True,
                                 s0_m=args.s0, tree_cycles=None, vehicle=args.vehicle, surface=args.surface,
                                 plant=plant, obstacles=args.obstacles, progress=progress)
-    pt = result.plan_time_ms
+    pt = result.cycle_time_ms
     summary = {
         "track": road.name, "vehicle": vehicle.name, "surface": surface.name,
         "vehicle_file": args.vehicle, "surface_file": args.surface,
@@ -131,6 +131,7 @@ def _run_drive(args: argparse.Namespace) -> int:
         "plan_time_ms": {"median": float(np.median(pt)) if len(pt) else None,
                          "p95": float(np.percentile(pt, 95)) if len(pt) else None,
                          "max": float(np.max(pt)) if len(pt) else None},
+        "first_plan_ms": result.first_plan_ms,
         "s0_m": args.s0, "replans": result.replans, "failed_plans": result.failed_plans,
         "unsafe_plans": result.unsafe_plans, "late_plans": result.late_plans, "family_share": result.family_share,
         "refined_plans": result.refined_plans, "refine_fallbacks": result.refine_fallbacks,
@@ -180,9 +181,12 @@ def _run_drive(args: argparse.Namespace) -> int:
             fr = tk.friction
             tracked += (f", grip estimate D x {fr['D_scale_estimate']:.3f}, planned on D x {fr['D_scale_model']:.2f} "
                         f"({len(fr['switches'])} switches)")
+    med = summary["plan_time_ms"]["median"]
+    timing = (f"plan time median {med:.0f} ms" if med is not None
+              else f"first plan {result.first_plan_ms:.0f} ms, no replanning cycle")
     print(f"{road.name} ({vehicle.name} on {surface.name}): {result.status}, {t}, on road {result.on_road}, max |beta| "
           f"{result.max_abs_beta_rad:.2f} rad, drift share {100 * result.drift_time_share:.0f} %, "
-          f"plan time median {summary['plan_time_ms']['median']:.0f} ms{tracked}; results in {out}")
+          f"{timing}{tracked}; results in {out}")
     return 0 if result.completed else 1
 
 

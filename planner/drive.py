@@ -148,7 +148,9 @@ class DriveResult:
         on_road: True if every driven sample has its footprint on the road (exact rule).
         finish_time_s: time of the first crossing of the end line [s] (None if not finished).
         trajectory: the driven trajectory at the integration step.
-        plan_time_ms: (cycles,) wall time of each planning cycle [ms].
+        plan_time_ms: (cycles,) wall time of each planning cycle [ms], the
+            first plan's (made before the start) first; :attr:`first_plan_ms`
+            and :attr:`cycle_time_ms` split them.
         replans: number of planning cycles (the first plan included).
         failed_plans: cycles that found no feasible plan.
         kept_plans: cycles whose new plan ended before the committed one, which was kept.
@@ -230,6 +232,26 @@ class DriveResult:
     late_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
+
+    @property
+    def first_plan_ms(self) -> float | None:
+        """Wall time [ms] of the plan made before the start, while the car
+        waits (no deadline, no replanning period to keep); None without one."""
+        return float(self.plan_time_ms[0]) if len(self.plan_time_ms) else None
+
+    @property
+    def cycle_time_ms(self) -> np.ndarray:
+        """(replans - 1,) wall time [ms] of each replanning cycle, the
+        cycles that must fit in T_rep (:func:`replanning_times_ms`)."""
+        return replanning_times_ms(self.plan_time_ms)
+
+
+def replanning_times_ms(plan_time_ms) -> np.ndarray:
+    """The replanning cycles' wall times [ms] of a drive's ``plan_time_ms``:
+    every entry but the first, the plan made before the start while the car
+    waits (it has no deadline and no T_rep to keep; on a cold primitive
+    cache it takes 1-2.5 s)."""
+    return np.asarray(plan_time_ms, dtype=float)[1:]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -257,6 +257,7 @@ class PrimitiveLibrary:
             self.ramp_kernel = RampKernel(vehicle, surface, self.dt, self.M, self.check_stride, self._input_grid)
         self._cache: dict[StartKey, PrimitiveBatch] = {}
         self._fine_cache: dict[tuple[StartKey, int], FineSamples] = {}
+        self._esm_target_cache: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
         self._max_cache = int(max_cache_entries)
         self.cache_hits = 0
         self.cache_misses = 0
@@ -267,6 +268,27 @@ class PrimitiveLibrary:
         """Rear slip [-] giving the acceleration ``a`` [m/s^2] on the straight."""
         return np.interp(a_mps2, self._acc_table, self._lam_table)
 
+    def _esm_targets(self, ib0: int, ir0: int) -> tuple[np.ndarray, ...]:
+        """The ESM family's lattice targets around the lattice point
+        ``(ib0, ir0)`` (indices of beta and r): ``(beta1, r1, v, delta,
+        lam)`` of the equilibria there that turn the way they slip. They
+        depend on the lattice point alone, so each is looked up once
+        (cached; read-only arrays)."""
+        hit = self._esm_target_cache.get((ib0, ir0))
+        if hit is not None:
+            return hit
+        p = self.config.primitives
+        beta1 = (ib0 + self._pat_b) * p.lattice_beta_rad
+        r1 = (ir0 + self._pat_r) * p.lattice_r_radps
+        keep = (beta1 * r1 < 0.0)
+        beta1, r1 = beta1[keep], r1[keep]
+        v_esm, d_esm, l_esm, valid = self.maps.lookup(beta1, r1)
+        out = tuple(a[valid] for a in (beta1, r1, v_esm, d_esm, l_esm))
+        for a in out:
+            a.flags.writeable = False
+        self._esm_target_cache[(ib0, ir0)] = out
+        return out
+
     def _ramp_targets(self, k: StartKey):
         """Targets of the ESM and straight families: arrays
         ``(family, v1, beta1, r1, delta1, lam_start, lam1)``."""
@@ -274,16 +296,8 @@ class PrimitiveLibrary:
         v0 = k.v_mps
         fam, V, B, R, D1, LS, L1 = [], [], [], [], [], [], []
         # ESM: lattice around the nearest lattice point of the start.
-        ib0 = int(np.rint(k.beta_rad / cfg.primitives.lattice_beta_rad))
-        ir0 = int(np.rint(k.r_radps / cfg.primitives.lattice_r_radps))
-        ib = ib0 + self._pat_b
-        ir = ir0 + self._pat_r
-        beta1 = ib * cfg.primitives.lattice_beta_rad
-        r1 = ir * cfg.primitives.lattice_r_radps
-        keep = (beta1 * r1 < 0.0)
-        beta1, r1 = beta1[keep], r1[keep]
-        v_esm, d_esm, l_esm, valid = self.maps.lookup(beta1, r1)
-        beta1, r1, v_esm, d_esm, l_esm = beta1[valid], r1[valid], v_esm[valid], d_esm[valid], l_esm[valid]
+        beta1, r1, v_esm, d_esm, l_esm = self._esm_targets(int(np.rint(k.beta_rad / cfg.primitives.lattice_beta_rad)),
+                                                           int(np.rint(k.r_radps / cfg.primitives.lattice_r_radps)))
         if len(beta1):
             n_off = len(self._speed_off)
             v1 = (v_esm[:, None] + self._speed_off[None, :]).ravel()

@@ -783,12 +783,11 @@ class Planner:
         is not counted, so a dropped child might still have been saved.
         """
         road = self.road
-        sw = road.wrap_s(s_m)
-        kap = road.kappa(sw)
-        u = v_mps * np.sin(course_rad - road.theta(sw))
+        kap, theta, w_left, w_right = road.lateral_profile(road.wrap_s(s_m))
+        u = v_mps * np.sin(course_rad - theta)
         half = 0.5 * self.vehicle.width_m
-        room_left = np.maximum(road.w_left(sw) - d_m - half, 0.0)
-        room_right = np.maximum(road.w_right(sw) + d_m - half, 0.0)
+        room_left = np.maximum(w_left - d_m - half, 0.0)
+        room_right = np.maximum(w_right + d_m - half, 0.0)
         a = self.lateral_accel_mps2
         kv2 = kap * v_mps ** 2
         left_ok = u * u <= 2.0 * room_left * np.maximum(a + kv2, 0.0)

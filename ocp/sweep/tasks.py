@@ -404,7 +404,7 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
     planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start,
                                           threads=1)          # one planner per worker process, one core each
     res = drive(planner, start, laps=1, executor=executor)
-    pt = np.asarray(res.plan_time_ms, dtype=float)
+    pt = res.cycle_time_ms                   # the replanning cycles; the plan before the start apart
     stats = (float(np.median(pt)), float(np.percentile(pt, 95)), float(np.max(pt))) if pt.size else (None,) * 3
     return task_row_base(task) | {
         "status": res.status, "completed": bool(res.completed),
@@ -412,7 +412,7 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
         "max_abs_beta_rad": float(res.max_abs_beta_rad), "drift_time_share": float(res.drift_time_share),
         "plan_time_median_ms": stats[0], "plan_time_p95_ms": stats[1], "plan_time_max_ms": stats[2],
         "failed_plans": int(res.failed_plans), "unsafe_plans": int(res.unsafe_plans),
-        "late_plans": int(res.late_plans),
+        "late_plans": int(res.late_plans), "first_plan_ms": res.first_plan_ms,
         "replans": int(res.replans), "on_road": bool(res.on_road), "refined_plans": int(res.refined_plans),
         "refine_fallbacks": ";".join(f"{k}:{v}" for k, v in res.refine_fallbacks.items()),
         "reason": res.reason, "end_s_m": end_station(road, vehicle, res),

@@ -262,6 +262,19 @@ class Road:
         k = self._k01[i]
         return k[..., 0] * (1.0 - t) + k[..., 1] * t
 
+    def lateral_profile(self, s):
+        """Curvature [1/m], heading [rad] and the distances to the left and
+        right edges [m] at stations s [m]: :meth:`kappa`, :meth:`theta`,
+        :meth:`w_left` and :meth:`w_right` from one interval lookup (the
+        same numbers, bit for bit)."""
+        s = np.asarray(s, dtype=float)
+        i, t, laps, beyond = self._locate(s)
+        _, _, _, tx, ty = self._point_tangent(i, t, beyond)
+        k = self._k01[i]
+        u = 1.0 - t
+        return (k[..., 0] * u + k[..., 1] * t, self._heading(i, laps, tx, ty),
+                self._wln[i] * u + self._wln[i + 1] * t, self._wrn[i] * u + self._wrn[i + 1] * t)
+
     def w_left(self, s):
         """Distance from the centreline to the left edge [m] at s [m]."""
         return self._node_interp(self._wln, s)

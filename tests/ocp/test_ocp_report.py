@@ -95,7 +95,8 @@ def test_report_from_a_drive_like_result(tmp_path):
     assert summary["planner_time_s"] > summary["ocp_time_s"] > 0
     assert summary["ratio"] == comp.ratio
     assert summary["s0_m"] == s0
-    assert summary["planner_plan_time_median_ms"] == 20.0
+    assert summary["planner_plan_time_median_ms"] == 25.0            # the replanning cycles: 20 and 30 ms
+    assert summary["planner_plan_time_max_ms"] == 30.0
     assert summary["planner_family_time_share"] == share
     # one corner, the arc; the planner is the OCP slowed to 90 %: it takes 1/0.9 of each time
     (row,) = summary["corners"]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 
 import pytest
 
@@ -99,6 +98,7 @@ def test_two_task_sweep_rows_equal_direct_drives(swept, tracks, esm_cache):
         assert row["vehicle"] == "reference_car" and row["surface"] == "gravel" and row["config"] == "default"
         assert row["ocp_time_s"] == row["ratio"] == row["error"] == ""
         assert float(row["plan_time_median_ms"]) <= float(row["plan_time_p95_ms"]) <= float(row["plan_time_max_ms"])
+        assert float(row["first_plan_ms"]) > 0.0 and int(row["replans"]) >= 2     # the cycles' times are the others'
     summary = (out / "summary.md").read_text()
     assert "| short | 1/1 |" in summary and "| bend | 1/1 |" in summary
 

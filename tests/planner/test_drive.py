@@ -63,6 +63,9 @@ def test_drive_survives_a_cycle_without_plan(planner):
     assert res.status == "finished" and res.completed and res.on_road
     assert res.finish_time_s is not None and 9.0 < res.finish_time_s < 16.0
     assert len(res.plan_time_ms) == res.replans
+    # the plan made before the start apart from the replanning cycles
+    assert res.first_plan_ms == res.plan_time_ms[0] > 0.0
+    np.testing.assert_array_equal(res.cycle_time_ms, res.plan_time_ms[1:])
     t = res.trajectory.t_s
     assert np.allclose(np.diff(t), planner.config.timing.integration_step_s)
 

@@ -175,7 +175,7 @@ def test_ideal_plant_drive_equals_the_open_loop_drive_bit_for_bit(tmp_path, monk
     assert (out0 / "trajectory.csv").read_bytes() == (out1 / "trajectory.csv").read_bytes()
     s0, s1 = (json.loads((o / "summary.json").read_text()) for o in (out0, out1))
     assert s0["plant"]["name"] == "ideal" and s0["tracking"] is None
-    drop = {"plan_time_ms", "plant", "tracking"}
+    drop = {"plan_time_ms", "first_plan_ms", "plant", "tracking"}
     assert {k: v for k, v in s0.items() if k not in drop} == {k: v for k, v in s1.items() if k not in drop}
     assert not a.has_commands
 

@@ -206,3 +206,21 @@ def test_road_satisfies_the_protocol_the_ocp_uses():
     for road in (load_road("uturn"), load_road("mixed_circuit"), straight_road(10.0, 4.0)):
         assert isinstance(road, RoadLike)
     assert not isinstance(object(), RoadLike)
+
+
+@pytest.mark.parametrize("name", ["uturn", "mixed_circuit"])
+def test_lateral_profile_is_the_four_lookups_bit_for_bit(name):
+    """``Road.lateral_profile`` (one interval lookup) gives kappa, theta,
+    w_left and w_right exactly as the four methods do: on an open road
+    (past both ends too) and on a closed one (several laps, negative s)."""
+    road = load_road(name)
+    L = road.length_m
+    s = np.concatenate([np.linspace(-30.0, L + 30.0, 2001), [0.0, L, 0.5 * L]])
+    if road.closed:
+        s = np.concatenate([s, s + 2.0 * L])
+    kap, th, wl, wr = road.lateral_profile(s)
+    np.testing.assert_array_equal(kap, road.kappa(s))
+    np.testing.assert_array_equal(th, road.theta(s))
+    np.testing.assert_array_equal(wl, road.w_left(s))
+    np.testing.assert_array_equal(wr, road.w_right(s))
+    assert np.any(kap != 0.0) and np.all(wl > 0.0)
