@@ -766,10 +766,11 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     realisation fails only on a stressed car is committed whole
     (``counters.stress_waived``), and with ``commit_prefix`` one whose
     nominal realisation fails is committed up to the last primitive
-    boundary before its first fault, if that prefix ends after the
-    committed reference (``counters.prefix``): a reference the nominal car
-    drives on the road within the side-slip bound for longer beats running
-    out of one, and the next cycle replaces it.
+    boundary before its first fault (the stressed cars waived there too),
+    if that prefix ends after the committed reference (``counters.prefix``):
+    a reference the nominal car drives on the road within the side-slip
+    bound for longer beats running out of one, and the next cycle replaces
+    it.
 
     In closed loop a cycle's planning time (``counters.plan_time_ms``) is
     its searches' and its realisations' (both must be done before the
@@ -834,9 +835,9 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                         log.info("cycle %d: the committed plan ends before the next switch; committed the plan "
                                  "the nominal car drives within the bounds", cycle)
                         break
-                    head = _fault_free_prefix(p, nominal_bad) if commit_prefix else None
-                    if ref.last - ref.i_now <= n_rep_next and head is not None and \
-                            head.t_s[-1] > ref.t_s[-1] + 1e-9:
+                    running_out = ref.last - ref.i_now <= n_rep_next
+                    head = _fault_free_prefix(p, nominal_bad) if commit_prefix and running_out else None
+                    if head is not None and head.t_s[-1] > ref.t_s[-1] + 1e-9:
                         counters.prefix += 1
                         waived = True
                         log.info("cycle %d: the committed plan ends before the next switch; committed the plan's "
