@@ -358,6 +358,9 @@ class ClosedLoopConfig:
                                   doc="extra clearance beyond road.road_margin_m that every primitive after a "
                                       "plan's first keeps, room for the tracking error; the first primitive, "
                                       "which starts at the measured state, keeps road.road_margin_m alone")
+    root_margin_fallback: bool = field(bool, doc="when no child of the measured car keeps extra_margin_m over the "
+                                                 "second half of its primitive, search from the children that keep "
+                                                 "road.road_margin_m alone (false = the cycle fails)")
     steer_rate_share: float = field(float, "", positive=True, high=1.0,
                                     doc="the primitives' steering rate stays within this share of the plant's "
                                         "steering rate limit (and within primitives.delta_rate_max_radps), "

@@ -1055,6 +1055,12 @@ class Planner:
                                            self.active_costs.prune_lateral,
                                            extra_m=0.0 if root else self.tracking_margin_m,
                                            ramp_m=self.tracking_margin_m if root else 0.0, prune_gates=True)
+        if children is None and root and self.tracking_margin_m > 0.0 and self.config.closed_loop.root_margin_fallback:
+            # No child of the measured car keeps the extra clearance over the
+            # second half of its primitive: take those that keep the search
+            # margin alone (the plan is still realised and checked on the road).
+            n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
+                                               self.active_costs.prune_lateral, prune_gates=True)
         run.evaluated += n_tried
         if children is None:
             return

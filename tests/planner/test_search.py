@@ -431,3 +431,23 @@ def test_an_alternative_leaves_the_failing_primitive_then_the_one_before(setup):
     assert boundaries(again)[:4] == boundaries(first)[:4] and boundaries(again)[4] != boundaries(first)[4]
     # a fresh plan from the same root is the first plan again, bit for bit
     np.testing.assert_array_equal(planner.plan(start_state(planner.road, 12.0)).states, first.states)
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_a_measured_car_without_room_for_the_extra_margin_keeps_the_search_margin(setup, fallback):
+    """A tracked planner whose extra clearance (2 m) no child of the root can
+    keep on a 6 m straight (the car is 1.8 m wide): with
+    ``closed_loop.root_margin_fallback`` the root's children need only the
+    search margin, so the plan has its first primitive, on the road; without
+    it the cycle has no plan. Below the root every primitive keeps the
+    extra margin either way, so the plan stops there."""
+    veh, sur, m, cfg = setup
+    road = straight_road(200.0, 6.0)
+    tight = cfg.replace(closed_loop={"extra_margin_m": 2.0, "root_margin_fallback": fallback})
+    planner = Planner(m, road, veh, sur, tight, tracked=True)
+    p = planner.plan(start_state(road, 15.0, s_m=20.0))
+    if fallback:
+        assert p.feasible and p.depth == 1
+        assert np.all(np.abs(p.d_m) + 0.5 * veh.width_m < 3.0)
+    else:
+        assert not p.feasible
