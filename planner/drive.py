@@ -825,7 +825,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                      and time.perf_counter() < deadline else None)
                 tries += 1
                 if q is None or not q.feasible or not q.tail_safe or q.t_s[-1] + 1e-9 < ref.t_s[-1]:
-                    if ref.last - ref.i_now <= n_rep_next and nominal_fine:
+                    running_out = ref.last - ref.i_now <= n_rep_next
+                    if running_out and nominal_fine:
                         # The committed plan ends before the next cycle could
                         # replace it; a plan the nominal car drives on the road
                         # within the side-slip bound (only a stressed car does
@@ -835,7 +836,6 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                         log.info("cycle %d: the committed plan ends before the next switch; committed the plan "
                                  "the nominal car drives within the bounds", cycle)
                         break
-                    running_out = ref.last - ref.i_now <= n_rep_next
                     head = _fault_free_prefix(p, nominal_bad) if commit_prefix and running_out else None
                     if head is not None and head.t_s[-1] > ref.t_s[-1] + 1e-9:
                         counters.prefix += 1
@@ -865,7 +865,7 @@ def _fault_free_prefix(plan: Plan, nominal_bad: np.ndarray) -> Plan | None:
         return None
     m = (len(plan.t_s) - 1) // plan.depth
     j = int(np.argmax(nominal_bad))
-    n = (j - 1) // m if j > 0 else 0                     # whole primitives before the fault's sample
+    n = (j - 1) // m                                     # whole primitives before the fault's sample (-1 at the root)
     if n < 1:
         return None
     end = n * m + 1

@@ -680,8 +680,8 @@ class PrimitiveLibrary:
         sm = pending.result()
         veh = self.vehicle
         finite = np.isfinite(sm.xc_m).all(axis=1) & np.isfinite(sm.yc_m).all(axis=1) & np.isfinite(sm.v_end_mps)
-        v_top = veh.v_max_mps + self.config.primitives.transient_speed_margin_mps
         pc = self.config.primitives
+        v_top = veh.v_max_mps + pc.transient_speed_margin_mps
         ok = (finite & (sm.v_min_mps >= veh.v_min_mps) & (sm.v_max_mps <= v_top)
               & (np.abs(sm.beta_end_rad) <= pc.transient_beta_max_rad))
         if pc.transient_beta_peak_max_rad > 0.0:

@@ -239,7 +239,17 @@ class Road:
     def _node_interp(self, nodes: np.ndarray, s) -> np.ndarray:
         s = np.asarray(s, dtype=float)
         i, t, _, _ = self._locate(s)
+        return self._between_nodes(nodes, i, t)
+
+    @staticmethod
+    def _between_nodes(nodes: np.ndarray, i, t) -> np.ndarray:
+        """Node values ``nodes`` linear in interval i at local parameter t."""
         return nodes[i] * (1.0 - t) + nodes[i + 1] * t
+
+    def _kappa_at(self, i, t) -> np.ndarray:
+        """Curvature [1/m] in interval i at local parameter t."""
+        k = self._k01[i]
+        return k[..., 0] * (1.0 - t) + k[..., 1] * t
 
     def xy(self, s):
         """Centreline position (x, y) [m] at arc length s [m] (array-like)."""
@@ -259,8 +269,7 @@ class Road:
         nodes, so never beyond the node values; 0 on open-road extensions)."""
         s = np.asarray(s, dtype=float)
         i, t, _, _ = self._locate(s)
-        k = self._k01[i]
-        return k[..., 0] * (1.0 - t) + k[..., 1] * t
+        return self._kappa_at(i, t)
 
     def lateral_profile(self, s):
         """Curvature [1/m], heading [rad] and the distances to the left and
@@ -270,10 +279,8 @@ class Road:
         s = np.asarray(s, dtype=float)
         i, t, laps, beyond = self._locate(s)
         _, _, _, tx, ty = self._point_tangent(i, t, beyond)
-        k = self._k01[i]
-        u = 1.0 - t
-        return (k[..., 0] * u + k[..., 1] * t, self._heading(i, laps, tx, ty),
-                self._wln[i] * u + self._wln[i + 1] * t, self._wrn[i] * u + self._wrn[i + 1] * t)
+        return (self._kappa_at(i, t), self._heading(i, laps, tx, ty),
+                self._between_nodes(self._wln, i, t), self._between_nodes(self._wrn, i, t))
 
     def w_left(self, s):
         """Distance from the centreline to the left edge [m] at s [m]."""
