@@ -399,6 +399,12 @@ class ClosedLoopConfig:
                                                "the switch (the controller is already steering the car back to "
                                                "it) and commit that plan if it passes every check; false = keep "
                                                "the committed reference, a failed cycle")
+    fallback_realised_from: str = field(str, choices=("measured", "reference"),
+                                        doc="where the realisation of a plan from the reference fallback starts: "
+                                            "'measured' = the measured car's predicted state, so that the checks "
+                                            "say whether the controller brings the car onto the plan and the "
+                                            "committed states start where the car will be; 'reference' = the "
+                                            "plan's own first state, the committed reference's")
     commit_prefix: bool = field(bool, doc="when the committed reference ends before the next switch and the new "
                                           "plan's realisation fails on the nominal car, commit the plan up to the "
                                           "last primitive boundary before the fault if that lasts longer than the "

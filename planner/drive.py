@@ -77,7 +77,9 @@ class PlannerLike(Protocol):
     vehicle: Vehicle
 
     def plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None,
-             keep_tree: bool = False, realtime: bool = True) -> Plan: ...
+             keep_tree: bool = False, realtime: bool = True, deadline_s: float | None = None) -> Plan:
+        """A plan from ``state``; ``deadline_s`` (passed only when given): the
+        ``time.perf_counter()`` [s] at which a realtime search stops."""
 
 
 class Executor(Protocol):
@@ -100,9 +102,10 @@ class ClosedLoopExecutor(Executor, Protocol):
         start and whenever the drive commits a new plan)."""
 
     def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray,
-                nominal_ok: Callable[[np.ndarray], bool] | None = None):
+                nominal_ok: Callable[[np.ndarray], bool] | None = None, start: np.ndarray | None = None):
         """A plan (times (n,), states (n, 6), inputs (n, 2)) as the controller
-        would drive it on the nominal car: an object with its ``states`` (n,
+        would drive it on the nominal car, from the plan's first state or
+        from ``start`` (6,) (passed only when given): an object with its ``states`` (n,
         6) and applied ``inputs`` (n, 2), a reference the model reproduces,
         and ``stressed``, the states (n, 6) of the same drive on each of the
         stressed cars it also tries (:class:`planner.tracking.Realisation`),
@@ -546,6 +549,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
                 road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
                 reference_fallback=cl_cfg.reference_fallback,
+                fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
                 alternative=make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None else None,
                 alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
                 commit_prefix=cl_cfg.commit_prefix)
@@ -583,10 +587,14 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
     (the cycle's planning time is then both searches'). ``realtime``: the
     searches keep the cycle's deadline (``timing.search_deadline_s``;
     False for the plan made before the start)."""
+    t_cycle = time.perf_counter()
     p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
     wall_ms, late = p.stats.wall_time_ms, p.stats.late
     if not p.feasible and fallback is not None:
-        q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
+        # The second search keeps the cycle's deadline, not one of its own.
+        limit = planner.config.timing.search_deadline_s
+        shared = {"deadline_s": t_cycle + limit} if realtime and limit > 0 else {}
+        q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime, **shared)
         wall_ms += q.stats.wall_time_ms
         late = late or q.stats.late
         if q.feasible:
@@ -725,7 +733,7 @@ def _check_start_clear(road: Road, vehicle: Vehicle, start: State) -> None:
 
 def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int,
             n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
-            beta_max_rad: float, reference_fallback: bool = False,
+            beta_max_rad: float, reference_fallback: bool = False, fallback_from_measured: bool = False,
             alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
             alternatives_time_max_s: float = math.inf, commit_prefix: bool = False) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
@@ -751,7 +759,10 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     already steering the car back to that reference), and that plan goes
     through the same checks, its realisation from that state. If no plan is
     found, or it is not committed, the committed reference goes on, as with
-    perfect actuation.
+    perfect actuation. With ``fallback_from_measured``, such a plan is
+    realised from the predicted measured state instead (the controller
+    bringing the car onto it), so that its checks and the committed states
+    start where the car will be.
 
     With ``alternative`` (``alternative(fault_sample, deadline)``, a
     :meth:`planner.search.Planner.alternative`), a plan whose realisation
@@ -779,11 +790,14 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     if i_pred > ref.last:
         return
     t_pred, s_pred = float(ref.t_s[i_pred]), float(ref.s_m[i_pred])
+    real_start = None                                   # the realisation's start: the plan's own first state
     if closed_loop is None:
         p = make_plan(ref.start_at(i_pred), t_pred, s_pred, cycle)
     else:
         pred = State.from_arrays(closed_loop.predict(ref.inputs[ref.i_now:i_pred]), ref.inputs[i_pred])
+        n_reference = counters.reference
         p = make_plan(pred, t_pred, s_pred, cycle, fallback=ref.start_at(i_pred) if reference_fallback else None)
+        real_start = pred.to_array() if fallback_from_measured and counters.reference > n_reference else None
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may
     # lead into a dead end sooner (the search can miss the old chain,
@@ -810,7 +824,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                     return bool(np.all(np.abs(x[:, StateIndex.BETA]) <= beta_max_rad)
                                 and np.all(_footprint_on_road(road, vehicle, x, s_plan)))
 
-                real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok)
+                extra = {} if real_start is None else {"start": real_start}
+                real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok, **extra)
                 p = dataclasses.replace(p, states=real.states, inputs=real.inputs)
                 bad, why, nominal_bad = _realisation_faults(real, road, vehicle, p.s_m, beta_max_rad)
                 nominal_fine = not np.any(nominal_bad)

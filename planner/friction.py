@@ -312,7 +312,7 @@ class FrictionAdaptingPlanner:
         return round(round((est.scale - self.plan_sigmas * est.std) / self.scale_step) * self.scale_step, 6)
 
     def plan(self, state, t0_s: float = 0.0, s_ref_m: float | None = None, keep_tree: bool = False,
-             realtime: bool = True):
+             realtime: bool = True, **deadline):
         est = self.executor.friction.estimate()
         log.debug("t = %.2f s: grip estimate D x %.3f (std %.3f, %d windows)", t0_s, est.scale, est.std, est.windows)
         scale = self.target_scale(est)
@@ -328,7 +328,8 @@ class FrictionAdaptingPlanner:
             log.info("t = %.2f s: grip estimate D x %.3f (std %.3f); planning on D x %.2f (%s in %.1f s)",
                      t0_s, est.scale, est.std, scale, "built" if built else "reused", build_s)
             self.scale, self.current = scale, self._planners[scale]
-        return self.current.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
+        return self.current.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime,
+                                 **deadline)
 
     def alternative(self, fault_sample: int, max_expansions: int, deadline: float = float("inf")):
         """The current planner's :meth:`planner.search.Planner.alternative`

@@ -797,7 +797,7 @@ class Planner:
     # ------------------------------------------------------------------ plan
 
     def plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None,
-             keep_tree: bool = False, realtime: bool = True) -> Plan:
+             keep_tree: bool = False, realtime: bool = True, deadline_s: float | None = None) -> Plan:
         """Plan from ``state`` (at time ``t0_s``).
 
         Args:
@@ -809,6 +809,10 @@ class Planner:
             realtime: stop the searches at ``timing.search_deadline_s``
                 after the call (False: no deadline, e.g. for the plan made
                 before the start, while the car waits).
+            deadline_s: with ``realtime``, the ``time.perf_counter()`` [s]
+                at which the searches stop instead (a second search of the
+                same cycle keeps the cycle's deadline); None = the call's
+                start plus ``timing.search_deadline_s``.
 
         Returns:
             :class:`Plan` (``feasible`` False if no primitive from the root
@@ -825,7 +829,9 @@ class Planner:
         run = _Search(nodes, keep_tree, costs.heuristic_weight)
         run.open.push(-1, costs.heuristic_weight * h_root, 0.0, 0)
         timing = self.config.timing
-        deadline = t_start + timing.search_deadline_s if realtime and timing.search_deadline_s > 0 else math.inf
+        deadline = math.inf
+        if realtime and timing.search_deadline_s > 0:
+            deadline = t_start + timing.search_deadline_s if deadline_s is None else float(deadline_s)
         self._search(run, s_root, state.psi_rad, max_batches=timing.max_batches or None, deadline=deadline)
         counts = [run.expanded, run.generated, run.evaluated]
         improved, late = 0, run.stop == "late"

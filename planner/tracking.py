@@ -649,10 +649,12 @@ class TrackingExecutor:
         return np.asarray(xs).T, np.asarray(us).T
 
     def realise(self, t_s: np.ndarray, states: np.ndarray, inputs: np.ndarray,
-                nominal_ok: Callable[[np.ndarray], bool] | None = None) -> Realisation:
+                nominal_ok: Callable[[np.ndarray], bool] | None = None,
+                start: np.ndarray | None = None) -> Realisation:
         """The plan (times (N,), states (N, 6), inputs (N, 2)) as the nominal
         car would drive it under this controller: from the plan's first
-        state, the nominal model with the plant's known actuators (lags, rate
+        state (or from ``start`` (6,), a car beside the plan's start that the
+        controller must first bring onto it), the nominal model with the plant's known actuators (lags, rate
         limit, dead time) and the LQR of the plan in the loop. Its states
         (N, 6) and applied inputs (N, 2) at the samples are a reference that
         the model reproduces (a full reference), unlike a plan whose states
@@ -668,7 +670,8 @@ class TrackingExecutor:
         gains = self.controller.design(t_s, states, inputs)
         _, w = self.controller.reference(inputs)
         n = len(t_s)
-        x, a = np.asarray(states[0], dtype=float).copy(), np.asarray(inputs[0], dtype=float).copy()
+        x = np.asarray(states[0] if start is None else start, dtype=float).copy()
+        a = np.asarray(inputs[0], dtype=float).copy()
         delayed = [w[min(j, n - 1)].copy() for j in range(1, self.controller.delay + 1)]
         if n < 2:
             return Realisation(x[None, :], a[None, :], tuple(x[None, :] for _ in self._stress_steps))

@@ -140,7 +140,8 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   esm_moves: false             # tracked plans: the ESM family only holds the start's equilibrium (its moves are not trajectories of the model)
   stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
   improve_searches: false       # tracked plans: the first search only (with the improvement searches Oschersleben from s0 = 1846 m and, before the line guidance, BrandsHatch left the road under lagged)
-  reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured: Oschersleben from s0 = 1846 m then left the road)
+  reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured twice: Oschersleben from s0 = 1846 m then left the road, under lagged and, realised from the measured car, with D +15 %)
+  fallback_realised_from: measured  # tracked plans: the fallback plan's realisation starts at the measured car's predicted state (reference = at the plan's own first state)
   commit_prefix: true  # tracked plans: the committed reference ends before the next switch and the new plan's realisation fails later -> commit the plan up to the last primitive boundary before the fault, if that lasts longer
   alternatives: 0               # tracked plans: a plan the controller would take off the road or past beta_max_rad -> resume its search without the failing primitive, up to this many plans (0 = keep the committed one)
   alternative_expansions: 300   # [-] nodes a resumed search may close

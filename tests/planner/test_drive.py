@@ -322,6 +322,7 @@ class _SpinningPlant:
 
     def __init__(self, t_spin):
         self.t_spin, self.commands, self.x = t_spin, np.zeros((0, 2)), None
+        self.starts = []                                     # each realisation's ``start`` (None: the plan's own)
 
     def execute(self, t_s, states, inputs):
         x = states.copy()
@@ -338,10 +339,14 @@ class _SpinningPlant:
     def predict(self, inputs):
         return self.x
 
-    def realise(self, t_s, states, inputs, nominal_ok=None):
+    def realise(self, t_s, states, inputs, nominal_ok=None, start=None):
         from planner.tracking import Realisation
 
-        return Realisation(states, inputs)
+        self.starts.append(None if start is None else np.array(start, dtype=float))
+        x = np.array(states, dtype=float)
+        if start is not None:
+            x[0] = start                                     # a car that starts there, then follows the plan
+        return Realisation(x, inputs)
 
     def stats(self):
         return {k: 0.0 for k in ("saturation_share", "control_step_ms_p50", "control_step_ms_p99",
@@ -388,23 +393,77 @@ class _OffsetPrediction(_SpinningPlant):
         return x
 
 
-@pytest.mark.parametrize("fallback", [True, False])
-def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallback):
+@pytest.mark.parametrize("fallback,realised_from", [(True, "reference"), (True, "measured"),
+                                                     (False, "measured")])
+def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallback, realised_from):
     """Closed loop: where the predicted state has no plan (here: beside the
     road, for the four switches at 1.6-4.0 s), ``closed_loop.reference_fallback``
-    plans from the committed reference's state at the switch instead: each
-    of those cycles commits a plan (``reference_plans``), none fails, and the
-    lap finishes on the road. Without it those cycles fail and the
-    committed plan runs on."""
+    plans from the committed reference's state at the switch instead, and
+    none of those cycles fails (``reference_plans``). Realised from the
+    plan's own start (``fallback_realised_from: reference``), each of them
+    is committed and the lap finishes on the road. Realised from the
+    predicted car (``measured``, the car 40 m beside the road), each
+    realisation starts exactly there, off the road, so none is committed
+    (``unrealised_plans``) and the committed plan runs on. Without the
+    fallback those cycles fail and the committed plan runs on."""
     road = planner.road
-    cfg = planner.config.replace(closed_loop={"reference_fallback": fallback})
+    cfg = planner.config.replace(closed_loop={"reference_fallback": fallback,
+                                              "fallback_realised_from": realised_from})
     p = Planner(planner.manifold, road, planner.vehicle, planner.surface, cfg)
-    res = drive(p, start_state(road, 12.0), executor=_OffsetPrediction(1.5, 4.0))
-    if fallback:
-        assert res.failed_plans == 0 and res.reference_plans == 4
-        assert res.completed and res.on_road
-    else:
+    ex = _OffsetPrediction(1.5, 4.0)
+    res = drive(p, start_state(road, 12.0), executor=ex)
+    assert res.completed and res.on_road
+    if not fallback:
         assert res.failed_plans == 4 and res.reference_plans == 0
+        assert all(x is None for x in ex.starts)
+        return
+    assert res.failed_plans == 0 and res.reference_plans == 4
+    given = [x for x in ex.starts if x is not None]
+    if realised_from == "reference":
+        assert not given and res.unrealised_plans == 0
+    else:
+        assert len(given) == 4 and res.unrealised_plans == 4
+        for x in given:                                      # the predicted car, 40 m beside its reference
+            s_m, d_m = road.to_frenet(x[0], x[1])
+            assert not bool(np.all(road.on_road(s_m, d_m)))
+
+
+@pytest.mark.parametrize("realtime", [True, False])
+def test_the_reference_fallback_search_keeps_the_cycles_deadline(planner, realtime):
+    """A cycle whose measured car (here 40 m beside the road) has no plan
+    searches again from the reference (``closed_loop.reference_fallback``)
+    within the cycle's own deadline: the second search is given the first
+    search's start plus ``timing.search_deadline_s`` (0.55 s), not a
+    deadline of its own, so that the cycle keeps within T_rep. Before the
+    start (``realtime`` False) neither search has a deadline."""
+    import time
+
+    from planner.drive import DriveCounters, _make_plan
+
+    road = planner.road
+    timed = Planner(planner.manifold, road, planner.vehicle, planner.surface,
+                    planner.config.replace(timing={"search_deadline_s": 0.55}))
+
+    class Recording:
+        def __init__(self):
+            self.road, self.config, self.vehicle, self.calls = road, timed.config, timed.vehicle, []
+
+        def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True, **deadline):
+            self.calls.append((time.perf_counter(), deadline))
+            return timed.plan(state, t0_s, s_ref_m, keep_tree, realtime, **deadline)
+
+    st = start_state(road, 12.0)
+    beside = dataclasses.replace(st, y_m=st.y_m + 40.0)
+    rec, counters = Recording(), DriveCounters()
+    p = _make_plan(rec, counters, beside, 0.0, 0.0, 1, False, False, fallback=st, realtime=realtime)
+    assert p.feasible and counters.reference == 1 and counters.failed == 0
+    (t_first, first), (_, second) = rec.calls
+    assert first == {}
+    if realtime:
+        assert set(second) == {"deadline_s"}
+        assert t_first - 0.01 <= second["deadline_s"] - 0.55 <= t_first
+    else:
+        assert second == {}
 
 
 class _PickyRealisation(_OffsetPrediction):

@@ -1,5 +1,6 @@
 """Known-answer tests of the hybrid A* search (no timings)."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -345,6 +346,27 @@ def test_a_first_search_past_its_deadline_returns_its_deepest_partial_plan(setup
     assert np.all(on)
     assert not free.stats.late and free.stats.stop_reason == "horizon"
     assert free.depth == cfg.timing.horizon_primitives
+
+
+def test_a_search_keeps_an_absolute_deadline_given_to_it(setup, first_search_planner):
+    """``Planner.plan(deadline_s=...)`` (the reference fallback's second
+    search keeps its cycle's deadline): a deadline already past stops the
+    search after its root (a late one-primitive plan), where the config's
+    own deadline would count 0.79 s from the call; one an hour away gives
+    the plan without any deadline, bit for bit. Without ``realtime`` it is
+    ignored."""
+    veh, sur, m, cfg = setup
+    road = first_search_planner.road
+    timed = Planner(m, road, veh, sur, cfg.replace(timing={"search_deadline_s": 0.79},
+                                                   costs={"improve_weights": (), "w_line_m_per_m2": 0.0}))
+    st = start_state(road, 12.0)
+    past = timed.plan(st, deadline_s=time.perf_counter() - 1.0)
+    assert past.stats.late and past.stats.nodes_expanded == 1 and past.feasible and past.depth == 1
+    far = timed.plan(st, deadline_s=time.perf_counter() + 3600.0)
+    free = first_search_planner.plan(st)
+    assert not far.stats.late and np.array_equal(far.states, free.states) and np.array_equal(far.inputs, free.inputs)
+    waits = timed.plan(st, realtime=False, deadline_s=time.perf_counter() - 1.0)
+    assert not waits.stats.late and np.array_equal(waits.states, free.states)
 
 
 @pytest.mark.parametrize("candidates", [1, 3])

@@ -6,6 +6,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 from scipy.optimize import fsolve
 
 from esm.model import InputIndex, StateIndex as S, dynamics
@@ -233,6 +234,35 @@ def test_realised_reference_is_reproduced_by_the_model_and_keeps_a_consistent_on
     _, err_bad, _ = _track(plant, bad, inputs, bad[0], n - 1)
     assert np.max(np.abs(err_real["lateral_m"])) < 1e-3
     assert np.max(np.abs(err_bad["lateral_m"])) > 0.01
+
+
+def test_a_realisation_from_a_car_beside_the_plan_starts_there_and_converges_onto_it():
+    """:meth:`TrackingExecutor.realise` with ``start`` (the reference
+    fallback's plans, realised from the measured car): the realisation's
+    first state is the car's, 0.3 m to the left of the steady drift and
+    turned by 0.02 rad, and the controller brings it onto the drift's path
+    (lateral error within 4 cm after 3 s and 1 cm after 4.5 s, heading
+    within 0.02 rad after 2 s and 0.008 rad after 4 s, up to 6 s of the
+    8 s reference); without
+    ``start`` it is the drift itself."""
+    v, delta, lam = _drift_equilibrium()
+    n = 400
+    t = DT * np.arange(n)
+    states = _circle(v, -0.4, 15.0, n)
+    inputs = np.tile([delta, lam], (n, 1))
+    plant = dataclasses.replace(load_plant("lagged"), noise_sigma=QUIET)
+    ex = TrackingExecutor(plant, load_vehicle(), load_surface(), DT, states[0], inputs[0])
+    car = _offset(states[0], 0.3, 0.02)
+    real = ex.realise(t, states, inputs, start=car)
+    assert np.array_equal(real.states[0], car)
+    err = path_frame_errors(real.states, states)
+    upto = t <= 6.0
+    lat, hd, tt = np.abs(err["lateral_m"])[upto], np.abs(err["heading_rad"])[upto], t[upto]
+    assert lat[0] == pytest.approx(0.3, abs=1e-9)
+    assert np.max(lat[tt >= 3.0]) < 0.04 and np.max(lat[tt >= 4.5]) < 0.01
+    assert np.max(hd[tt >= 2.0]) < 0.02 and np.max(hd[tt >= 4.0]) < 0.008
+    own = ex.realise(t, states, inputs)
+    assert np.max(np.abs(own.states - states)) < 1e-6
 
 
 def test_plans_for_a_plant_keep_its_rate_limit_share_and_the_extra_margin(manifold):
