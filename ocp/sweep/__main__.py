@@ -4,14 +4,17 @@
                         [--obstacles F1,F2|none]
                         [--starts N] [--straight-starts] [--v0 MPS] [--ocp] [--N INT] [--ocp-config YAML]
                         [--scheduler ADDRESS | --workers N] [--esm-cache DIR] [--retry-errors] [--dry-run]
-                        [-q|--quiet] --out DIR
+                        [--trajectories none|failed|all] [-q|--quiet] --out DIR
 
 One task per track x surface x vehicle x config x plant x obstacle file x
 start point; each drives the planner once (and with ``--ocp`` the OCP from
 the same start is solved, once per start and obstacle file whatever the
 configs and plants).
 Writes ``DIR/results.csv`` row by row (a rerun with the same ``--out`` skips
-the rows already there), then ``DIR/summary.md`` and the pictures. Progress
+the rows already there), then ``DIR/summary.md`` and the pictures; with
+``--trajectories failed`` (or ``all``) also the ``trajectory.csv`` of each
+drive that did not finish (or of every drive) in ``DIR/trajectories/``,
+named after the row's key (:meth:`ocp.sweep.tasks.SweepTask.trajectory_name`). Progress
 goes to stderr: a line per finished task and, on a terminal, a bar of the
 tasks done out of those to run with the elapsed time and an estimate of the
 time left (:mod:`planner.progress`); ``-q``/``--quiet`` turns both (and the
@@ -23,6 +26,7 @@ holds the rows done so far; the same command again resumes).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 from pathlib import Path
@@ -34,6 +38,10 @@ from planner.progress import TaskProgress, add_quiet_argument
 
 PROG = "ocp.sweep"
 EXIT_INTERRUPTED = 130
+#: ``--trajectories``: which drives also write their trajectory.
+TRAJECTORY_CHOICES = ("none", "failed", "all")
+#: The folder under ``--out`` the trajectories go to.
+TRAJECTORY_DIR = "trajectories"
 
 
 def _list(text: str) -> list[str]:
@@ -81,6 +89,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--retry-errors", action="store_true", help="run again the tasks whose stored row is an error")
     ap.add_argument("--dry-run", action="store_true", help="print the task list and stop (nothing is run or written)")
     ap.add_argument("--out", type=Path, required=True, metavar="DIR", help="results folder")
+    ap.add_argument("--trajectories", choices=TRAJECTORY_CHOICES, default="none",
+                    help="also write the trajectory.csv of these drives to DIR/trajectories/ (failed = those "
+                         "that did not finish; default none), one file per row, named after its key")
     add_quiet_argument(ap)
     return ap
 
@@ -137,6 +148,9 @@ def _body(argv: Sequence[str] | None) -> int:
                         starts=args.starts, v0_mps=args.v0, straight_starts=args.straight_starts, ocp=args.ocp,
                         n_intervals=args.N, ocp_settings=args.ocp_config, cache_dir=args.esm_cache,
                         plants=args.plants, obstacles=args.obstacles)
+    if args.trajectories != "none":
+        folder = str((args.out / TRAJECTORY_DIR).expanduser().resolve())
+        tasks = [dataclasses.replace(t, trajectories=args.trajectories, trajectory_dir=folder) for t in tasks]
     if args.dry_run:
         _dry_run(tasks)
         return EXIT_OK

@@ -78,6 +78,10 @@ class SweepTask:
         obstacles: the obstacle sidecar file :func:`planner.road.load_road`
             is given (absolute path or shipped name; None: none).
         obstacles_name: its stem, or ``none`` (the ``obstacles`` column).
+        trajectories: which drives write their trajectory (``none``,
+            ``failed``: those that did not finish, ``all``); not part of the key.
+        trajectory_dir: the folder they are written to (absolute path; the
+            workers must see it).
         s0_nominal_m: start before the straight-start rule [m].
         s0_m: start used [m].
         v0_mps: start speed [m/s].
@@ -111,6 +115,8 @@ class SweepTask:
     plant_name: str = DEFAULT_PLANT_NAME
     obstacles: str | None = None
     obstacles_name: str = NO_OBSTACLES_NAME
+    trajectories: str = "none"
+    trajectory_dir: str | None = None
 
     def key(self) -> tuple:
         """What identifies the task in ``results.csv`` (see :func:`ocp.sweep.results.row_key`)."""
@@ -125,6 +131,13 @@ class SweepTask:
         sweep). As :func:`ocp.sweep.results.ocp_row_key` of its row."""
         return (self.track_name, self.vehicle_name, self.surface_name, _round(self.s0_m), _round(self.v0_mps),
                 self.obstacles_name)
+
+    def trajectory_name(self) -> str:
+        """The file name of the task's trajectory: its key's names and
+        start, e.g. ``uturn__reference_car__gravel__default__lagged__none__s0_0.000m.csv``."""
+        parts = (self.track_name, self.vehicle_name, self.surface_name, self.config_name, self.plant_name,
+                 self.obstacles_name)
+        return "__".join(parts) + f"__s0_{self.s0_m:.3f}m.csv"
 
     def label(self) -> str:
         """Short text for progress lines."""
@@ -404,6 +417,11 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
     planner, executor = planner_for_plant(manifold, road, vehicle, surface, config, plant, start,
                                           threads=1)          # one planner per worker process, one core each
     res = drive(planner, start, laps=1, executor=executor)
+    if task.trajectory_dir is not None and (task.trajectories == "all"
+                                            or (task.trajectories == "failed" and not res.completed)):
+        folder = Path(task.trajectory_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        res.trajectory.to_csv(folder / task.trajectory_name())
     pt = res.cycle_time_ms                   # the replanning cycles; the plan before the start apart
     stats = (float(np.median(pt)), float(np.percentile(pt, 95)), float(np.max(pt))) if pt.size else (None,) * 3
     return task_row_base(task) | {

@@ -237,3 +237,46 @@ def test_ocp_is_solved_once_per_start_whatever_the_plants(client, tmp_path):
     again = run_sweep(tasks, out, client=client, task_fn=_fake_drive, ocp_fn=ocp_fn)
     assert (again.ran, again.skipped) == (1, 5) and len(list(calls.iterdir())) == 2
     assert read_results(out / "results.csv")[0]["ocp_time_s"] == rows[0]["ocp_time_s"]
+
+
+@pytest.mark.parametrize("keep", ["failed", "all"])
+def test_trajectories_of_the_drives_that_did_not_finish_are_kept(track, esm_cache, tmp_path, monkeypatch, keep):
+    """``ocp.sweep --trajectories``: a task whose drive does not finish (here
+    cut at 1 s of driving, ``time_limit``) writes its ``trajectory.csv``,
+    named after its key, into the folder; a drive that finishes writes one
+    only with ``all``, and its file ends past the finish time of its row."""
+    import dataclasses
+
+    import planner.drive as pd
+    from ocp.sweep.__main__ import TRAJECTORY_CHOICES
+    from ocp.sweep.tasks import run_task
+    from planner.config import load_planner_config
+    from planner.trajectory import Trajectory
+
+    assert TRAJECTORY_CHOICES == ("none", "failed", "all")
+    (task,) = build_tasks([track], cache_dir=esm_cache)
+    folder = tmp_path / "trajectories"
+    task = dataclasses.replace(task, trajectories=keep, trajectory_dir=str(folder))
+    path = folder / task.trajectory_name()
+    assert task.trajectory_name() == "short__reference_car__gravel__default__ideal__none__s0_0.000m.csv"
+    row = run_task(task)
+    assert row["status"] == "finished"
+    if keep == "all":
+        tr = Trajectory.from_csv(path)
+        assert tr.t_s[-1] >= row["finish_time_s"] and tr.t_s[0] == 0.0
+    else:
+        assert not path.exists()
+    real = pd.drive
+    monkeypatch.setattr(pd, "drive", lambda *a, **k: real(*a, **(k | {"max_time_s": 1.0})))
+    row = run_task(task)
+    assert row["status"] == "time_limit"
+    tr = Trajectory.from_csv(path)
+    assert 1.0 <= tr.t_s[-1] <= 1.0 + load_planner_config().timing.replan_period_s + 1e-9
+
+
+def test_bad_trajectories_choice_exits_2(tmp_path, capsys):
+    out = tmp_path / "o"
+    with pytest.raises(SystemExit) as exc:
+        main(["--tracks", "uturn", "--trajectories", "some", "--out", str(out)])
+    assert exc.value.code == 2 and "invalid choice: 'some'" in capsys.readouterr().err
+    assert not out.exists()
