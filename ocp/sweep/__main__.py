@@ -34,12 +34,11 @@ from typing import Sequence
 
 from esm.common.cli import EXIT_OK, EXIT_SOLVER_FAILED, run_cli
 from ocp.sweep.errors import SweepError
+from ocp.sweep.tasks import TRAJECTORY_CHOICES
 from planner.progress import TaskProgress, add_quiet_argument
 
 PROG = "ocp.sweep"
 EXIT_INTERRUPTED = 130
-#: ``--trajectories``: which drives also write their trajectory.
-TRAJECTORY_CHOICES = ("none", "failed", "all")
 #: The folder under ``--out`` the trajectories go to.
 TRAJECTORY_DIR = "trajectories"
 

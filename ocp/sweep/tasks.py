@@ -62,6 +62,11 @@ DEFAULT_PLANT_NAME = "ideal"
 NO_OBSTACLES_NAME = "none"
 
 
+#: ``SweepTask.trajectories`` (``--trajectories``): which drives also write
+#: their trajectory: none, those that did not finish, or all.
+TRAJECTORY_CHOICES = ("none", "failed", "all")
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepTask:
     """One scenario of a sweep.

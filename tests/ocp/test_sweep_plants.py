@@ -248,7 +248,7 @@ def test_trajectories_of_the_drives_that_did_not_finish_are_kept(track, esm_cach
     import dataclasses
 
     import planner.drive as pd
-    from ocp.sweep.__main__ import TRAJECTORY_CHOICES
+    from ocp.sweep.tasks import TRAJECTORY_CHOICES
     from ocp.sweep.tasks import run_task
     from planner.config import load_planner_config
     from planner.trajectory import Trajectory
