@@ -61,6 +61,7 @@ from planner.primitives import Family, PrimitiveBatch, PrimitiveLibrary, StartKe
 from planner.raster import RoadRaster
 from planner.refine import HorizonRefiner, RefineOutcome
 from planner.road import Road
+from planner.road.edge_radius import InsideEdgeRadius
 from planner.road.gates import ObstacleGates
 from planner.road.obstacles import SweptCheck, footprint_clearance
 from planner.road.racing_line import clear_of_obstacles, road_line
@@ -528,14 +529,19 @@ class Planner:
             s_line, d_line = smooth_line
             clear = clear_of_obstacles(road, s_line, costs.obstacle_reach_m)
             self.line = (s_line, d_line, None if clear.all() else clear.astype(float))
-        #: Tightest radius [m] of an inside road edge (inf on a straight road):
-        #: a chord between two checked corner positions can cut into an inside
-        #: edge by at most chord^2 / (8 R); floored at 1 m.
-        smp = road.sample(0.5)
-        k = np.abs(smp.kappa_1pm)
-        w_in = np.where(smp.kappa_1pm > 0, smp.w_left_m, smp.w_right_m)
-        r_in = np.where(k > 1e-9, 1.0 / np.maximum(k, 1e-9) - w_in, np.inf)
-        self.inside_edge_radius_m = max(1.0, float(np.min(r_in)))
+        #: Tightest radius [m] of an inside road edge near a node (inf where
+        #: no bend is near): a chord between two checked corner positions can
+        #: cut into an inside edge by at most chord^2 / (8 R); floored at 1 m.
+        #: Near means within a primitive's reach of the node (the fastest
+        #: child's travel, the footprint's half-diagonal and 5 m for the
+        #: chords), so that one hairpin does not set the clearance of every
+        #: straight (:mod:`planner.road.edge_radius`).
+        prim = config.primitives
+        reach = ((vehicle.v_max_mps + max(prim.transient_speed_margin_mps, 0.0)) * config.timing.primitive_duration_s
+                 + 0.5 * math.hypot(vehicle.length_m, vehicle.width_m) + 5.0)
+        self.edge_radius = InsideEdgeRadius(road, reach)
+        #: The road's tightest inside edge [m] (floored at 1 m; inf on a straight road).
+        self.inside_edge_radius_m = self.edge_radius.global_m
         grid = config.grid
         #: Inverse cell sizes of (s, d, psi, v, beta, r).
         self._inv_cell = np.array([1.0 / grid.cell_s_m, 1.0 / grid.cell_d_m, 1.0 / grid.cell_psi_rad,
@@ -660,7 +666,7 @@ class Planner:
             return 0, None
         x0, y0, psi0, s0 = pose
         Xc, Yc, e_min = self._place(batch, x0, y0, psi0)
-        need = self.required_clearance_m(batch)
+        need = self.required_clearance_m(batch, x0, y0)
         if ramp_m > 0.0:
             k_half = 4 * (batch.xc_m.shape[1] // 2)          # the corners of the second half's sub-steps
             c0, s0n = math.cos(psi0), math.sin(psi0)
@@ -707,14 +713,18 @@ class Planner:
         lam = self.limits.lam_brake
         return lam if lam > self.vehicle.lam_min + 1e-9 else None
 
-    def required_clearance_m(self, batch: PrimitiveBatch) -> np.ndarray:
+    def required_clearance_m(self, batch: PrimitiveBatch, x0_m: float | None = None,
+                             y0_m: float | None = None) -> np.ndarray:
         """(C,) how far inside the edges [m] each child's corners must be at
         the check sub-steps so that they are on the road at every integration
         step: the search margin, plus the corners' stray from the chords
         between checks, plus the chords' sagitta against the tightest inside
-        edge (see :meth:`planner.primitives.PrimitiveLibrary._between_checks`)."""
-        return (self.config.road.road_margin_m + batch.stray_m
-                + batch.chord_m ** 2 / (8.0 * self.inside_edge_radius_m))
+        edge within reach of the node at ``(x0_m, y0_m)`` [m] (the road's
+        tightest when no node is given; see
+        :meth:`planner.primitives.PrimitiveLibrary._between_checks`)."""
+        radius = (self.inside_edge_radius_m if x0_m is None or y0_m is None
+                  else self.edge_radius.at(x0_m, y0_m))
+        return self.config.road.road_margin_m + batch.stray_m + batch.chord_m ** 2 / (8.0 * radius)
 
     def has_recovery(self, pose: tuple[float, float, float, float], key: StartKey) -> bool:
         """Fail-safe tail: True if, from a node at ``pose`` with start ``key``,

@@ -24,6 +24,8 @@ positive. Enter through :func:`load_road` (a shipped name or a ``.yaml`` /
   them and by the gates only, not by this package);
 * :mod:`planner.road.gates` -- the obstacles as gates, the search's early
   test for a child that can no longer pass one (imported by the search);
+* :mod:`planner.road.edge_radius` -- the tightest inside edge near a point,
+  for the search's sagitta bound between road checks (imported by the search);
 * :mod:`planner.road.racing_line` -- the road's smooth racing line (least
   squared second differences within the widths, a QP), for the search's
   line guidance and the OCP's first guess (imported by them only);
