@@ -361,6 +361,11 @@ class ClosedLoopConfig:
     root_margin_fallback: bool = field(bool, doc="when no child of the measured car keeps extra_margin_m over the "
                                                  "second half of its primitive, search from the children that keep "
                                                  "road.road_margin_m alone (false = the cycle fails)")
+    local_sagitta: bool = field(bool, doc="tracked plans: the sagitta in a child's road clearance is taken against "
+                                          "the tightest inside edge within a primitive's reach of its node (true, "
+                                          "as for perfect actuation) or the whole road's tightest (false; measured "
+                                          "safer on mismatched cars: the global value's few centimetres on the "
+                                          "acceptance circuits are room for the tracking error)")
     steer_rate_share: float = field(float, "", positive=True, high=1.0,
                                     doc="the primitives' steering rate stays within this share of the plant's "
                                         "steering rate limit (and within primitives.delta_rate_max_radps), "

@@ -540,6 +540,10 @@ class Planner:
         reach = ((vehicle.v_max_mps + max(prim.transient_speed_margin_mps, 0.0)) * config.timing.primitive_duration_s
                  + 0.5 * math.hypot(vehicle.length_m, vehicle.width_m) + 5.0)
         self.edge_radius = InsideEdgeRadius(road, reach)
+        #: Whether the clearance uses :attr:`edge_radius` (the bend near each
+        #: node) or the road's tightest: a tracked car keeps the latter unless
+        #: ``closed_loop.local_sagitta``.
+        self.local_sagitta = not tracked or config.closed_loop.local_sagitta
         #: The road's tightest inside edge [m] (floored at 1 m; inf on a straight road).
         self.inside_edge_radius_m = self.edge_radius.global_m
         grid = config.grid
@@ -720,10 +724,11 @@ class Planner:
         step: the search margin, plus the corners' stray from the chords
         between checks, plus the chords' sagitta against the tightest inside
         edge within reach of the node at ``(x0_m, y0_m)`` [m] (the road's
-        tightest when no node is given; see
+        tightest when no node is given, or for a tracked car without
+        ``closed_loop.local_sagitta``; see
         :meth:`planner.primitives.PrimitiveLibrary._between_checks`)."""
-        radius = (self.inside_edge_radius_m if x0_m is None or y0_m is None
-                  else self.edge_radius.at(x0_m, y0_m))
+        radius = (self.edge_radius.at(x0_m, y0_m) if self.local_sagitta and x0_m is not None and y0_m is not None
+                  else self.inside_edge_radius_m)
         return self.config.road.road_margin_m + batch.stray_m + batch.chord_m ** 2 / (8.0 * radius)
 
     def has_recovery(self, pose: tuple[float, float, float, float], key: StartKey) -> bool:

@@ -64,8 +64,10 @@ def test_the_local_radius_is_never_above_a_bend_within_reach(x, y):
     # safe: no larger than any inside edge within the reach ...
     if len(within):
         assert er.at(x, y) <= np.min(within) + 1e-9
-    # ... and no smaller than the edges within the reach plus the grid's slack
-    slack = r[dist <= REACH_M + 2.0 * math.sqrt(2.0) * er.cell_m]
+    # ... and no smaller than the edges that the cell's square neighbourhood
+    # can hold: up to ceil(reach / cell) + 1 cells away in each axis
+    far = (math.ceil(REACH_M / er.cell_m) + 1) * er.cell_m * math.sqrt(2.0)
+    slack = r[dist <= far + 1e-9]
     assert er.at(x, y) >= (np.min(slack) if len(slack) else math.inf) - 1e-9
 
 
@@ -95,3 +97,16 @@ def test_a_straight_far_from_the_hairpin_pays_no_sagitta(hairpin, manifold, vehi
     assert np.allclose(far, plain)
     assert np.allclose(near, plain + batch.chord_m ** 2 / 16.0)     # 8 R with R = 2 m
     assert np.allclose(planner.required_clearance_m(batch), near)   # no node: the road's tightest
+
+
+def test_a_tracked_car_keeps_the_roads_tightest_unless_asked(hairpin, manifold, vehicle, gravel, cfg):
+    """``closed_loop.local_sagitta`` (default false): a planner for a tracked
+    car keeps the old, global sagitta on the straight; with it, the local one."""
+    batch_key = StartKey(25.0, 0.0, 0.0, 0.0, 0.0)
+    old = Planner(manifold, hairpin, vehicle, gravel, cfg, tracked=True)
+    batch = old.library.batch(batch_key)
+    assert not cfg.closed_loop.local_sagitta and not old.local_sagitta
+    assert np.allclose(old.required_clearance_m(batch, 20.0, 0.0), old.required_clearance_m(batch))
+    new = Planner(manifold, hairpin, vehicle, gravel, cfg.replace(closed_loop={"local_sagitta": True}), tracked=True)
+    assert np.allclose(new.required_clearance_m(new.library.batch(batch_key), 20.0, 0.0),
+                       cfg.road.road_margin_m + new.library.batch(batch_key).stray_m)
