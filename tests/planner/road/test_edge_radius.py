@@ -53,12 +53,16 @@ def test_local_radius_near_and_far_from_the_hairpin(hairpin):
     assert floored.at(150.0, 0.0) == 3.0 and floored.global_m == 3.0
 
 
+@pytest.fixture(scope="module")
+def hairpin_radius(hairpin):
+    """The hairpin road's local radius and its inside-edge points, built once."""
+    return InsideEdgeRadius(hairpin, REACH_M), inside_edge_points(hairpin)
+
+
 @settings(max_examples=200, deadline=None)
 @given(x=st.floats(-20.0, 200.0), y=st.floats(-40.0, 50.0))
-def test_the_local_radius_is_never_above_a_bend_within_reach(x, y):
-    road = road_from_segments("hairpin", SEGMENTS, closed=False, width_left_m=4.0, width_right_m=4.0)
-    er = _cached(road)
-    ex, ey, r = inside_edge_points(road)
+def test_the_local_radius_is_never_above_a_bend_within_reach(hairpin_radius, x, y):
+    er, (ex, ey, r) = hairpin_radius
     dist = np.hypot(ex - x, ey - y)
     within = r[dist <= REACH_M]
     # safe: no larger than any inside edge within the reach ...
@@ -69,15 +73,6 @@ def test_the_local_radius_is_never_above_a_bend_within_reach(x, y):
     far = (math.ceil(REACH_M / er.cell_m) + 1) * er.cell_m * math.sqrt(2.0)
     slack = r[dist <= far + 1e-9]
     assert er.at(x, y) >= (np.min(slack) if len(slack) else math.inf) - 1e-9
-
-
-_CACHE: dict = {}
-
-
-def _cached(road):
-    if "er" not in _CACHE:
-        _CACHE["er"] = InsideEdgeRadius(road, REACH_M)
-    return _CACHE["er"]
 
 
 def test_bad_reach_is_refused(hairpin):
@@ -108,5 +103,5 @@ def test_a_tracked_car_keeps_the_roads_tightest_unless_asked(hairpin, manifold, 
     assert not cfg.closed_loop.local_sagitta and not old.local_sagitta
     assert np.allclose(old.required_clearance_m(batch, 20.0, 0.0), old.required_clearance_m(batch))
     new = Planner(manifold, hairpin, vehicle, gravel, cfg.replace(closed_loop={"local_sagitta": True}), tracked=True)
-    assert np.allclose(new.required_clearance_m(new.library.batch(batch_key), 20.0, 0.0),
-                       cfg.road.road_margin_m + new.library.batch(batch_key).stray_m)
+    batch = new.library.batch(batch_key)
+    assert np.allclose(new.required_clearance_m(batch, 20.0, 0.0), cfg.road.road_margin_m + batch.stray_m)
