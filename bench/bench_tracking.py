@@ -2,7 +2,7 @@
 ``--runs`` times with a given plant (default ``lagged``), and prints the
 status, the lap and its ratio to the ideal lap, the tracking errors, the
 control step's p50 / p99, the Riccati design time per plan and the planning
-cycle's time (its searches and realisations; medians over the runs;
+cycle's time (its searches, realisations and LQR design; medians over the runs;
 wall-clock times, so run it on a quiet machine).
 
     .venv/bin/python bench/bench_tracking.py [--runs N] [--tracks uturn ...] [--plant NAME|FILE]
@@ -46,7 +46,7 @@ def main() -> None:
                   f" Riccati per plan median {med['riccati_ms_median']:.0f} ms, max {med['riccati_ms_max']:.0f} ms"
                   f" (medians of {len(tk)} runs)")
             cyc = [r.cycle_time_ms for r in runs]               # the replanning cycles
-            print(f"{'':>16}planning cycle (searches and realisations) median "
+            print(f"{'':>16}planning cycle (searches, realisations, LQR design) median "
                   f"{np.median([np.median(c) for c in cyc]):.0f} ms, p95 "
                   f"{np.median([np.percentile(c, 95) for c in cyc]):.0f} ms, max "
                   f"{np.median([np.max(c) for c in cyc]):.0f} ms (medians of {len(cyc)} runs; T_rep 800 ms)")

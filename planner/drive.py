@@ -784,8 +784,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     it.
 
     In closed loop a cycle's planning time (``counters.plan_time_ms``) is
-    its searches' and its realisations' (both must be done before the
-    switch)."""
+    its searches', its realisations' and the committed reference's LQR
+    design (all must be done before the switch)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return
@@ -869,7 +869,9 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                 log.info("cycle %d: committed alternative %d", cycle, tries)
         ref.commit(p, i_pred)
         if closed_loop is not None:
+            t_design = time.perf_counter()
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
+            counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_design)   # the gains are due at the switch too
 
 
 def _fault_free_prefix(plan: Plan, nominal_bad: np.ndarray) -> Plan | None:
@@ -1065,7 +1067,7 @@ def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: P
                                      plant.noise_sigma.as_array(), forgetting=cl.friction_forgetting)
     executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
                                 start.inputs_array(), stress_friction_share=cl.stress_friction_share,
-                                friction=friction)
+                                friction=friction, compiled=True)
     if friction is None:
         return Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=True), executor
     from esm.manifold import load_or_build

@@ -72,6 +72,7 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
+from esm.common.compiled import compiled_function
 from esm.model import InputIndex, StateIndex, casadi_state_derivative
 from esm.params import Surface, Vehicle
 from esm.simulate import rk4_step
@@ -216,10 +217,15 @@ class TrackingController:
             controller; its vehicle and surface are not).
         step_s: control step [s] (the reference's sample step).
         weights: the cost's scales.
+        compiled: evaluate the step Jacobians with the function compiled
+            to C (:func:`esm.common.compiled.compiled_function`, from its
+            disk cache after the first build): the same arithmetic, so the
+            same gains bit for bit, about ten times faster. Without a C
+            compiler CasADi's virtual machine is used (logged).
     """
 
     def __init__(self, vehicle: Vehicle, surface: Surface, plant: Plant, step_s: float,
-                 weights: TrackingWeights = TrackingWeights()):
+                 weights: TrackingWeights = TrackingWeights(), compiled: bool = False):
         self.vehicle, self.surface, self.plant, self.step_s = vehicle, surface, plant, float(step_s)
         self.weights = weights
         self.delay = dead_time_steps(plant, self.step_s)
@@ -230,6 +236,8 @@ class TrackingController:
         self.u_lo[U.DELTA], self.u_lo[U.LAM] = -vehicle.delta_max_rad, vehicle.lam_min
         self.u_hi[U.DELTA], self.u_hi[U.LAM] = vehicle.delta_max_rad, vehicle.lam_max
         self._jacobians = self._jacobian_function()
+        if compiled:
+            self._jacobians = compiled_function(self._jacobians).function
         self._mapped: dict[int, ca.Function] = {}
         w, S = weights, StateIndex
         self._q_along, self._q_lateral = w.along_m ** -2.0, w.lateral_m ** -2.0
@@ -406,6 +414,12 @@ class TrackingExecutor:
         friction: a :class:`planner.friction.FrictionEstimator` fed with
             every control step's measured state and applied inputs (the
             steering angle and rear slip sensors), or None (the default).
+        compiled: the CasADi functions of the LQR design (the step
+            Jacobians) and of :meth:`realise` (the closed-loop step of each
+            car) compiled to C, each time the model's surface is set (from
+            the disk cache after the first build): the same arithmetic, so
+            the same gains and realisations bit for bit, faster (False, the
+            default: CasADi's virtual machine).
 
     The "nominal car" above is the controller's model. It starts as
     ``vehicle`` on ``surface``; :meth:`set_model_surface` changes its
@@ -416,7 +430,7 @@ class TrackingExecutor:
                  start_states: np.ndarray, start_inputs: np.ndarray,
                  weights: TrackingWeights = TrackingWeights(), prediction: str = "closed_loop",
                  estimator: EstimatorNoise | None = EstimatorNoise(), stress_friction_share: float = 0.0,
-                 friction=None):
+                 friction=None, compiled: bool = False):
         if prediction not in PREDICTIONS:
             raise PlannerError(f"tracking: prediction is {prediction!r}; allowed: {', '.join(PREDICTIONS)}")
         if not 0.0 <= stress_friction_share < 1.0:
@@ -429,9 +443,10 @@ class TrackingExecutor:
         self.step_s = float(step_s)
         self.vehicle, self.weights = vehicle, weights
         self.model_switches: list = []
+        self.compiled = bool(compiled)
         self.sim = PlantSimulator(plant, self.step_s, start_states, start_inputs)
-        self.set_model_surface(surface)
         self._model_t = 0.5 * (self.step_s / MODEL_SUBSTEPS) * np.arange(2 * MODEL_SUBSTEPS + 1)
+        self.set_model_surface(surface)
         # the controller's memory: its estimate of the applied inputs, its commands in the dead time
         self.a_est = np.asarray(start_inputs, dtype=float).copy()
         self.pending: deque[np.ndarray] = deque(self.a_est.copy() for _ in range(self.controller.delay))
@@ -461,11 +476,17 @@ class TrackingExecutor:
         if switch is not None:
             self.model_switches.append(switch)
         self.surface = surface
-        self.controller = TrackingController(self.vehicle, surface, self.plant, self.step_s, self.weights)
+        self.controller = TrackingController(self.vehicle, surface, self.plant, self.step_s, self.weights,
+                                             compiled=self.compiled)
         self._nominal_step = plant_step_function(self.vehicle, surface, self.step_s, MODEL_SUBSTEPS)
         self._stress_steps = tuple(
             plant_step_function(self.vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
                                 MODEL_SUBSTEPS) for f in self.stress_friction)
+        # the closed-loop step of each car (0 nominal, then the stressed ones), compiled here, never in a cycle
+        loop_steps = [self._closed_loop_step(step) for step in (self._nominal_step, *self._stress_steps)]
+        if self.compiled:
+            loop_steps = [compiled_function(f).function for f in loop_steps]
+        self._loop_steps = tuple(loop_steps)
         self._rollouts: dict[tuple[int, int], ca.Function] = {}
 
     # --------------------------------------------------------------- helpers
@@ -632,9 +653,8 @@ class TrackingExecutor:
         stressed cars) accumulated over ``n`` steps (cached)."""
         key = (car, n)
         if key not in self._rollouts:
-            step = self._nominal_step if car == 0 else self._stress_steps[car - 1]
-            self._rollouts[key] = self._closed_loop_step(step).mapaccum("closed_loop_rollout", n, [0, 1, 2, 3],
-                                                                         [0, 1, 2, 3])
+            self._rollouts[key] = self._loop_steps[car].mapaccum("closed_loop_rollout", n, [0, 1, 2, 3],
+                                                                 [0, 1, 2, 3])
         return self._rollouts[key]
 
     def _rollout_casadi(self, gains: TrackingGains, x: np.ndarray, a: np.ndarray, pending: list, acting: np.ndarray,

@@ -331,3 +331,36 @@ def test_the_realisation_in_one_casadi_call_equals_the_step_by_step_rollout(mani
             np.testing.assert_allclose(real.inputs[1:], us, rtol=0, atol=1e-12)
     # the realisation is a real change of the plan (the rollout is not the identity)
     assert np.max(np.abs(real.states - plan.states)) > 1e-4
+
+
+def test_the_compiled_controller_gives_the_same_gains_and_realisations_bit_for_bit(manifold):
+    """``compiled=True`` (the drive's setting) runs the step Jacobians and
+    the closed-loop steps compiled to C: on a U-turn plan under the lagged
+    plant and under a 100 ms dead time, the LQR gains, the nominal
+    realisation and both stressed ones are those of CasADi's virtual
+    machine, bit for bit (skipped without a C compiler)."""
+    from esm.common.compiled import find_compiler
+    from planner.drive import start_state
+    from planner.road import load_road
+    from planner.search import Planner
+
+    if find_compiler() is None:
+        pytest.skip("no C compiler")
+    veh, sur = load_vehicle(), load_surface()
+    road = load_road("uturn")
+    plan = Planner(manifold, road, veh, sur, load_planner_config()).plan(start_state(road, 12.0))
+    for name in ("lagged", "mismatch_dead_time_100ms"):
+        plant = load_plant(name)
+        got = []
+        for compiled in (False, True):
+            ex = TrackingExecutor(plant, veh, sur, DT, plan.states[0], plan.inputs[0], stress_friction_share=0.05,
+                                  compiled=compiled)
+            got.append((ex.controller.design(plan.t_s, plan.states, plan.inputs).K,
+                        ex.realise(plan.t_s, plan.states, plan.inputs)))
+        (k_vm, r_vm), (k_c, r_c) = got
+        assert np.array_equal(k_vm, k_c)
+        assert np.array_equal(r_vm.states, r_c.states) and np.array_equal(r_vm.inputs, r_c.inputs)
+        assert len(r_c.stressed) == 2
+        assert all(np.array_equal(a, b) for a, b in zip(r_vm.stressed, r_c.stressed))
+        assert np.max(np.abs(r_c.states - plan.states)) > 1e-4      # a real rollout, not the plan handed back
+
