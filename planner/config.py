@@ -361,6 +361,12 @@ class ClosedLoopConfig:
     root_margin_fallback: bool = field(bool, doc="when no child of the measured car keeps extra_margin_m over the "
                                                  "second half of its primitive, search from the children that keep "
                                                  "road.road_margin_m alone (false = the cycle fails)")
+    root_local_sagitta: bool = field(bool, doc="when no child of the measured car passes the road check even "
+                                               "with road.road_margin_m alone (root_margin_fallback), check them "
+                                               "against the bends near the root (the local sagitta) instead of the "
+                                               "road's tightest inside edge: on the road over the first half of "
+                                               "the primitive, road.road_margin_m over the second (false = the "
+                                               "cycle fails); used only with local_sagitta false")
     local_sagitta: bool = field(bool, doc="tracked plans: the sagitta in a child's road clearance is taken against "
                                           "the tightest inside edge within a primitive's reach of its node (true, "
                                           "as for perfect actuation) or the whole road's tightest (false; measured "

@@ -644,8 +644,8 @@ class Planner:
 
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,
                   prune_env: EnvelopeBound | None, prune_lateral: bool,
-                  extra_m: float = 0.0, ramp_m: float = 0.0,
-                  prune_gates: bool = False) -> tuple[int, Children | None]:
+                  extra_m: float = 0.0, ramp_m: float | None = None,
+                  prune_gates: bool = False, local_sagitta: bool | None = None) -> tuple[int, Children | None]:
         """The children of start ``key`` placed at ``pose``: the road check
         (footprint within the search margin at every check sub-step), then the
         prunes of the children that are as good as off the road: heading for
@@ -657,21 +657,22 @@ class Planner:
         tried and the survivors (None if none). ``extra_m``: clearance [m]
         on top of the search margin (:attr:`tracking_margin_m` below the root).
 
-        ``ramp_m`` > 0 (the root's children in closed loop): the clearance
-        ramps up within the primitive instead. Over its first half the
-        corners need only stay on the road (the stray between checks, no
+        ``ramp_m`` given (the root's children in closed loop): the
+        clearance ramps up within the primitive instead. Over its first half
+        the corners need only stay on the road (the stray between checks, no
         margin), since the root is the measured car, which tracking may have
         put nearer an edge than any margin; over its second half they keep
         the search margin plus ``ramp_m``, so that the primitive's end, the
-        next plan's root, leaves room for the tracking error again."""
+        next plan's root, leaves room for the tracking error again.
+        ``local_sagitta``: see :meth:`required_clearance_m`."""
         batch = self.library.batch(key)
         n_tried = len(batch)
         if n_tried == 0:
             return 0, None
         x0, y0, psi0, s0 = pose
         Xc, Yc, e_min = self._place(batch, x0, y0, psi0)
-        need = self.required_clearance_m(batch, x0, y0)
-        if ramp_m > 0.0:
+        need = self.required_clearance_m(batch, x0, y0, local_sagitta)
+        if ramp_m is not None:
             k_half = 4 * (batch.xc_m.shape[1] // 2)          # the corners of the second half's sub-steps
             c0, s0n = math.cos(psi0), math.sin(psi0)
             e_late = self.raster.placed_min_edge(x0, y0, c0, s0n, batch.corner_x_m[:, k_half:],
@@ -718,7 +719,7 @@ class Planner:
         return lam if lam > self.vehicle.lam_min + 1e-9 else None
 
     def required_clearance_m(self, batch: PrimitiveBatch, x0_m: float | None = None,
-                             y0_m: float | None = None) -> np.ndarray:
+                             y0_m: float | None = None, local_sagitta: bool | None = None) -> np.ndarray:
         """(C,) how far inside the edges [m] each child's corners must be at
         the check sub-steps so that they are on the road at every integration
         step: the search margin, plus the corners' stray from the chords
@@ -726,8 +727,11 @@ class Planner:
         edge within reach of the node at ``(x0_m, y0_m)`` [m] (the road's
         tightest when no node is given, or for a tracked car without
         ``closed_loop.local_sagitta``; see
-        :meth:`planner.primitives.PrimitiveLibrary._between_checks`)."""
-        radius = (self.edge_radius.at(x0_m, y0_m) if self.local_sagitta and x0_m is not None and y0_m is not None
+        :meth:`planner.primitives.PrimitiveLibrary._between_checks`).
+        ``local_sagitta``: True/False overrides the planner's own choice
+        (:attr:`local_sagitta`)."""
+        local = self.local_sagitta if local_sagitta is None else local_sagitta
+        radius = (self.edge_radius.at(x0_m, y0_m) if local and x0_m is not None and y0_m is not None
                   else self.inside_edge_radius_m)
         return self.config.road.road_margin_m + batch.stray_m + batch.chord_m ** 2 / (8.0 * radius)
 
@@ -1075,13 +1079,24 @@ class Planner:
         n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
                                            self.active_costs.prune_lateral,
                                            extra_m=0.0 if root else self.tracking_margin_m,
-                                           ramp_m=self.tracking_margin_m if root else 0.0, prune_gates=True)
-        if children is None and root and self.tracking_margin_m > 0.0 and self.config.closed_loop.root_margin_fallback:
+                                           ramp_m=self.tracking_margin_m if root and self.tracking_margin_m > 0.0
+                                           else None, prune_gates=True)
+        cl = self.config.closed_loop
+        if children is None and root and self.tracking_margin_m > 0.0 and cl.root_margin_fallback:
             # No child of the measured car keeps the extra clearance over the
             # second half of its primitive: take those that keep the search
             # margin alone (the plan is still realised and checked on the road).
             n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
                                                self.active_costs.prune_lateral, prune_gates=True)
+        if children is None and root and self.tracking_margin_m > 0.0 and cl.root_local_sagitta and not self.local_sagitta:
+            # Still none: the road-wide sagitta (the tightest inside edge of
+            # the whole road) may be what no child of a measured car near an
+            # edge can keep. Check the root's children against the bends near
+            # it instead, on the road over the first half of the primitive and
+            # with the search margin over the second.
+            n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
+                                               self.active_costs.prune_lateral, ramp_m=0.0, prune_gates=True,
+                                               local_sagitta=True)
         run.evaluated += n_tried
         if children is None:
             return

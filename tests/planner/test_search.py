@@ -10,6 +10,7 @@ from esm.params import load_surface, load_vehicle
 from planner.drive import start_state
 from planner.primitives import Family
 from planner.road import load_road, straight_road
+from planner.road.segments import road_from_segments
 from planner.search import OpenList, Planner
 from machine_free import machine_free
 
@@ -465,7 +466,8 @@ def test_a_measured_car_without_room_for_the_extra_margin_keeps_the_search_margi
     extra margin either way, so the plan stops there."""
     veh, sur, m, cfg = setup
     road = straight_road(200.0, 6.0)
-    tight = cfg.replace(closed_loop={"extra_margin_m": 2.0, "root_margin_fallback": fallback})
+    tight = cfg.replace(closed_loop={"extra_margin_m": 2.0, "root_margin_fallback": fallback,
+                                     "root_local_sagitta": False})
     planner = Planner(m, road, veh, sur, tight, tracked=True)
     p = planner.plan(start_state(road, 15.0, s_m=20.0))
     if fallback:
@@ -473,3 +475,43 @@ def test_a_measured_car_without_room_for_the_extra_margin_keeps_the_search_margi
         assert np.all(np.abs(p.d_m) + 0.5 * veh.width_m < 3.0)
     else:
         assert not p.feasible
+
+
+@pytest.mark.parametrize("local", [True, False])
+def test_a_measured_car_near_an_edge_is_checked_against_the_bends_near_it(setup, local):
+    """A tracked planner on a 12 m wide road: 80 m straight, then a bend whose
+    inside edge has a radius of 1 m (the road's tightest, so the road-wide
+    sagitta of a chord between two road checks is large). The measured car
+    runs along the straight 0.12 m from its left edge at 15 m/s, nearer
+    than the road-wide rule's clearance, so no child passes that rule, not
+    even with the search margin alone. With ``closed_loop.root_local_sagitta``
+    its children are checked against the straight's own edges (a sagitta of
+    about nothing): the plan has a first primitive, every sample on the road
+    and its end the search margin inside the edges; without it the cycle has
+    no plan."""
+    veh, sur, m, cfg = setup
+    half = 6.0
+    road = road_from_segments("straight_then_hairpin", [{"straight": {"length_m": 80.0}},
+                                                       {"arc": {"radius_m": 7.0, "angle_deg": 90.0,
+                                                                "direction": "left"}},
+                                                       {"straight": {"length_m": 60.0}}],
+                              closed=False, width_left_m=half, width_right_m=half)
+    tracked = cfg.replace(closed_loop={"root_local_sagitta": local})
+    planner = Planner(m, road, veh, sur, tracked, tracked=True)
+    assert planner.inside_edge_radius_m == pytest.approx(1.0, abs=0.05)
+    assert not planner.local_sagitta
+    gap = 0.12                                          # the car's left corners this far inside the left edge
+    state = start_state(road, 15.0, s_m=20.0, d_m=half - gap - 0.5 * veh.width_m)
+    p = planner.plan(state)
+    if not local:
+        assert not p.feasible
+        return
+    assert p.feasible
+    S = StateIndex
+    on = road.footprint_on_road(p.states[:, S.X], p.states[:, S.Y], p.states[:, S.PSI], veh.length_m,
+                                veh.width_m)
+    assert np.all(on)
+    m_per = (len(p.t_s) - 1) // p.depth
+    end = p.states[m_per]
+    corners_d = road.to_frenet(end[S.X], end[S.Y])[1] + 0.5 * veh.width_m
+    assert corners_d < half - cfg.road.road_margin_m
