@@ -1076,27 +1076,27 @@ class Planner:
         below the run's cost bound."""
         nodes, weight, bound_g = run.nodes, run.weight, run.bound_g
         root = nodes.depth[nid] == 0
-        n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
-                                           self.active_costs.prune_lateral,
-                                           extra_m=0.0 if root else self.tracking_margin_m,
-                                           ramp_m=self.tracking_margin_m if root and self.tracking_margin_m > 0.0
-                                           else None, prune_gates=True)
+        measured = root and self.tracking_margin_m > 0.0     # the root of a tracked plan: the measured car
+
+        def children_of(**rule):
+            return self._children(nodes.pose[nid], nodes.start[nid], prune_env, self.active_costs.prune_lateral,
+                                  prune_gates=True, **rule)
+
+        n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m,
+                                        ramp_m=self.tracking_margin_m if measured else None)
         cl = self.config.closed_loop
-        if children is None and root and self.tracking_margin_m > 0.0 and cl.root_margin_fallback:
+        if children is None and measured and cl.root_margin_fallback:
             # No child of the measured car keeps the extra clearance over the
             # second half of its primitive: take those that keep the search
             # margin alone (the plan is still realised and checked on the road).
-            n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
-                                               self.active_costs.prune_lateral, prune_gates=True)
-        if children is None and root and self.tracking_margin_m > 0.0 and cl.root_local_sagitta and not self.local_sagitta:
+            n_tried, children = children_of()
+        if children is None and measured and cl.root_local_sagitta and not self.local_sagitta:
             # Still none: the road-wide sagitta (the tightest inside edge of
             # the whole road) may be what no child of a measured car near an
             # edge can keep. Check the root's children against the bends near
             # it instead, on the road over the first half of the primitive and
             # with the search margin over the second.
-            n_tried, children = self._children(nodes.pose[nid], nodes.start[nid], prune_env,
-                                               self.active_costs.prune_lateral, ramp_m=0.0, prune_gates=True,
-                                               local_sagitta=True)
+            n_tried, children = children_of(ramp_m=0.0, local_sagitta=True)
         run.evaluated += n_tried
         if children is None:
             return
