@@ -130,7 +130,9 @@ def _run_drive(args: argparse.Namespace) -> int:
         "max_abs_beta_rad": result.max_abs_beta_rad, "drift_time_share": result.drift_time_share,
         "plan_time_ms": {"median": float(np.median(pt)) if len(pt) else None,
                          "p95": float(np.percentile(pt, 95)) if len(pt) else None,
-                         "max": float(np.max(pt)) if len(pt) else None},
+                         "max": float(np.max(pt)) if len(pt) else None,
+                         "max_cycle_cpu": result.slowest_cycle_cpu_ms,
+                         "max_cycle_search": result.slowest_cycle_search_ms},
         "first_plan_ms": result.first_plan_ms,
         "s0_m": args.s0, "replans": result.replans, "failed_plans": result.failed_plans,
         "unsafe_plans": result.unsafe_plans, "late_plans": result.late_plans, "family_share": result.family_share,
@@ -141,7 +143,8 @@ def _run_drive(args: argparse.Namespace) -> int:
                                                   "reference_plans": result.reference_plans,
                                                   "alternative_plans": result.alternative_plans,
                                                   "stress_waived_plans": result.stress_waived_plans,
-                                                  "prefix_plans": result.prefix_plans}
+                                                  "prefix_plans": result.prefix_plans,
+                                                  "recovered_plans": result.recovered_plans}
                      if result.tracking is not None else None),
         "obstacles_file": args.obstacles, "obstacles": len(road.obstacles), "obstacle_free": result.obstacle_free,
         "obstacle_clearance_m": result.obstacle_clearance_m if math.isfinite(result.obstacle_clearance_m) else None,

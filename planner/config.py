@@ -410,6 +410,12 @@ class ClosedLoopConfig:
                                                "the switch (the controller is already steering the car back to "
                                                "it) and commit that plan if it passes every check; false = keep "
                                                "the committed reference, a failed cycle")
+    recovery_root: bool = field(bool, doc="when no plan is found from the measured car's predicted state "
+                                          "(nor from the reference's), drive the nominal car under the "
+                                          "controller along the committed reference from there for one "
+                                          "primitive's time and, if it stays on the road within beta_max_rad, "
+                                          "search from where it ends; the plan is that stretch and the searched "
+                                          "plan (false = keep the committed reference, a failed cycle)")
     fallback_realised_from: str = field(str, choices=("measured", "reference"),
                                         doc="where the realisation of a plan from the reference fallback starts: "
                                             "'measured' = the measured car's predicted state, so that the checks "

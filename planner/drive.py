@@ -119,6 +119,12 @@ class ClosedLoopExecutor(Executor, Protocol):
         the nominal model along the committed reference, whose inputs
         ``inputs`` (n, 2) are over those steps."""
 
+    def predict_stretch(self, n_ahead: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal car under the controller along the committed
+        reference from the measured state: its states (n + 1, 6) and
+        applied inputs (n + 1, 2) from ``n_ahead`` steps ahead to ``n``
+        steps after that."""
+
     def stats(self) -> dict:
         """``saturation_share``, ``control_step_ms_p50``, ``control_step_ms_p99``,
         ``riccati_ms_median``, ``riccati_ms_max`` (floats) and optionally
@@ -193,6 +199,11 @@ class DriveResult:
             fault, because the committed plan ended before the next switch
             and that prefix lasts longer (``closed_loop.commit_prefix``; not
             counted as unrealised).
+        recovered_plans: closed loop: cycles that found no plan from the
+            measured car's predicted state and committed the controller's
+            stretch back onto the committed reference followed by a plan
+            searched from its end (``closed_loop.recovery_root``; not
+            counted as failed).
         late_plans: cycles in which a search stopped on the wall-clock
             deadline (``timing.search_deadline_s``, ``costs.improve_time_max_s``;
             :attr:`planner.search.PlanStats.late`): 0 means the lap does not
@@ -206,6 +217,10 @@ class DriveResult:
             True on a road without obstacles.
         obstacle_clearance_m: smallest distance [m] of a driven footprint to
             an obstacle (inf without obstacles).
+        cycle_cpu_ms: (replans - 1,) CPU time [ms] of the drive's thread in
+            each replanning cycle (:attr:`cycle_time_ms` is their wall time).
+        search_time_ms: (replans,) the part of each ``plan_time_ms`` [ms]
+            spent in the searches.
     """
 
     status: str
@@ -232,9 +247,34 @@ class DriveResult:
     alternative_plans: int = 0
     stress_waived_plans: int = 0
     prefix_plans: int = 0
+    recovered_plans: int = 0
     late_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
+    cycle_cpu_ms: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    search_time_ms: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def _at_slowest_cycle(self, values: np.ndarray) -> float | None:
+        """``values`` (one per replanning cycle) at the slowest cycle by wall time."""
+        wall = self.cycle_time_ms
+        if not len(wall) or len(values) != len(wall):
+            return None
+        return float(values[int(np.argmax(wall))])
+
+    @property
+    def slowest_cycle_cpu_ms(self) -> float | None:
+        """CPU time [ms] of the drive's thread in its slowest replanning
+        cycle (by wall time, :attr:`cycle_time_ms`); None without a
+        replanning cycle. Far below that cycle's wall time, the drive was
+        waiting for a core (a loaded machine), not computing."""
+        return self._at_slowest_cycle(self.cycle_cpu_ms)
+
+    @property
+    def slowest_cycle_search_ms(self) -> float | None:
+        """Wall time [ms] of the searches in the slowest replanning cycle
+        (the rest of :attr:`cycle_time_ms` there, in closed loop, went to
+        the realisations and the LQR design); None without a cycle."""
+        return self._at_slowest_cycle(replanning_times_ms(self.search_time_ms))
 
     @property
     def first_plan_ms(self) -> float | None:
@@ -354,10 +394,22 @@ class DriveCounters:
         reference: closed loop: cycles planned from the reference's
             state after the measured state gave no plan (a failed cycle only
             if that search fails too).
+        recovered: closed loop: cycles that found no plan from the measured
+            car's predicted state (nor from the reference's) and committed
+            the controller's stretch back onto the committed reference
+            followed by a plan searched from its end
+            (``closed_loop.recovery_root``; not failed).
         late: cycles in which a search stopped on the wall-clock deadline.
+        search_time_ms: the part of each ``plan_time_ms`` [ms] spent in the
+            searches (the rest: in closed loop, the realisations and the LQR design).
+        cycle_cpu_ms: the CPU time of this thread [ms] in each replanning
+            cycle (``plan_time_ms[1:]``, the same cycles): well below the
+            cycle's wall time, the drive was waiting for a core.
     """
 
     plan_time_ms: list[float] = dataclasses.field(default_factory=list)
+    search_time_ms: list[float] = dataclasses.field(default_factory=list)
+    cycle_cpu_ms: list[float] = dataclasses.field(default_factory=list)
     replans: int = 0
     failed: int = 0
     unsafe: int = 0
@@ -372,6 +424,7 @@ class DriveCounters:
     alternatives: int = 0
     stress_waived: int = 0
     prefix: int = 0
+    recovered: int = 0
     late: int = 0
 
 
@@ -503,9 +556,10 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
     true_car = true_car if isinstance(true_car, Vehicle) else vehicle
 
     def make_plan(state: State, t0: float, s_ref: float, cycle: int, fallback: State | None = None,
-                  realtime: bool = True) -> Plan:
+                  realtime: bool = True, recovery: Callable[[], "_Stretch | None"] | None = None) -> Plan:
         keep_tree = keep_plans and (tree_cycles is None or cycle in tree_cycles)
-        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback, realtime)
+        return _make_plan(planner, counters, state, t0, s_ref, cycle, keep_tree, keep_plans, fallback, realtime,
+                          recovery)
 
     # The first plan is made before the start, while the car waits: no deadline.
     p0 = make_plan(start, 0.0, s_start, 0, realtime=False)
@@ -546,13 +600,17 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
             break
         _report(progress, cycle, driven, s_start, goal_s, None)
         cycle += 1
+        n_timed, cpu0 = len(counters.plan_time_ms), time.thread_time()
         _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
                 road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
                 reference_fallback=cl_cfg.reference_fallback,
                 fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
                 alternative=make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None else None,
                 alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
-                commit_prefix=cl_cfg.commit_prefix)
+                commit_prefix=cl_cfg.commit_prefix,
+                recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0)
+        if len(counters.plan_time_ms) > n_timed:
+            counters.cycle_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
@@ -581,19 +639,24 @@ def _start_progress(road: Road, start: State) -> float:
 
 def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s: float, s_ref_m: float,
                cycle: int, keep_tree: bool, keep_plans: bool, fallback: State | None = None,
-               realtime: bool = True) -> Plan:
+               realtime: bool = True, recovery: Callable[[], "_Stretch | None"] | None = None) -> Plan:
     """One planning cycle, counted in ``counters``: a plan from ``state``,
     or, if none is found there and a ``fallback`` root is given, from that
-    (the cycle's planning time is then both searches'). ``realtime``: the
-    searches keep the cycle's deadline (``timing.search_deadline_s``;
+    (the cycle's planning time is then both searches'). If there is still
+    none and ``recovery`` is given, it is called for the stretch over which
+    the controller brings the car back onto the committed reference (a
+    :class:`_Stretch` from ``state``, or None when that stretch leaves the
+    road), and the plan is that stretch followed by a plan searched from
+    its end (:func:`_after_stretch`; ``counters.recovered``). ``realtime``:
+    the searches keep the cycle's deadline (``timing.search_deadline_s``;
     False for the plan made before the start)."""
     t_cycle = time.perf_counter()
     p = planner.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime)
     wall_ms, late = p.stats.wall_time_ms, p.stats.late
+    # A second search keeps the cycle's deadline, not one of its own.
+    limit = planner.config.timing.search_deadline_s
+    shared = {"deadline_s": t_cycle + limit} if realtime and limit > 0 else {}
     if not p.feasible and fallback is not None:
-        # The second search keeps the cycle's deadline, not one of its own.
-        limit = planner.config.timing.search_deadline_s
-        shared = {"deadline_s": t_cycle + limit} if realtime and limit > 0 else {}
         q = planner.plan(fallback, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime, **shared)
         wall_ms += q.stats.wall_time_ms
         late = late or q.stats.late
@@ -602,8 +665,30 @@ def _make_plan(planner: PlannerLike, counters: DriveCounters, state: State, t0_s
             log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from the reference's",
                      cycle, t0_s)
             p = q
+    if not p.feasible and recovery is not None:
+        t_rec = time.perf_counter()
+        stretch = recovery()
+        if stretch is not None:
+            end = State.from_arrays(stretch.states[-1], stretch.inputs[-1])
+            q = planner.plan(end, t0_s=float(stretch.t_s[-1]), s_ref_m=float(stretch.s_m[-1]), keep_tree=keep_tree,
+                             realtime=realtime, **shared)
+            late = late or q.stats.late
+            if q.feasible:
+                counters.recovered += 1
+                log.info("cycle %d (t = %.2f s): no plan from the measured state; planned from where the "
+                         "controller brings the car back onto the reference, %.2f s later", cycle, t0_s,
+                         float(stretch.t_s[-1]) - t0_s)
+                p = _after_stretch(stretch, q)
+            else:
+                log.info("cycle %d (t = %.2f s): no plan from the end of the controller's stretch back either",
+                         cycle, t0_s)
+        else:
+            log.info("cycle %d (t = %.2f s): the controller's stretch back onto the reference leaves the road "
+                     "or the side-slip bound", cycle, t0_s)
+        wall_ms += 1e3 * (time.perf_counter() - t_rec)
     counters.replans += 1
     counters.plan_time_ms.append(wall_ms)
+    counters.search_time_ms.append(wall_ms)
     if late:
         counters.late += 1
     if keep_plans:
@@ -735,7 +820,8 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             n_rep_next: int, closed_loop: ClosedLoopExecutor | None, *, road: Road, vehicle: Vehicle,
             beta_max_rad: float, reference_fallback: bool = False, fallback_from_measured: bool = False,
             alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
-            alternatives_time_max_s: float = math.inf, commit_prefix: bool = False) -> None:
+            alternatives_time_max_s: float = math.inf, commit_prefix: bool = False,
+            recovery_steps: int = 0) -> None:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -763,6 +849,14 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     realised from the predicted measured state instead (the controller
     bringing the car onto it), so that its checks and the committed states
     start where the car will be.
+
+    With ``recovery_steps`` > 0 (``closed_loop.recovery_root``), a cycle
+    that still finds no plan drives the nominal car under the controller
+    along the committed reference from the measured state for that many
+    steps past the switch (:meth:`planner.tracking.TrackingExecutor.predict_stretch`),
+    and, if that stretch stays on the road within the side-slip bound,
+    searches from its end; the plan committed is the stretch followed by
+    that search's plan, and it goes through the same checks.
 
     With ``alternative`` (``alternative(fault_sample, deadline)``, a
     :meth:`planner.search.Planner.alternative`), a plan whose realisation
@@ -796,7 +890,12 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     else:
         pred = State.from_arrays(closed_loop.predict(ref.inputs[ref.i_now:i_pred]), ref.inputs[i_pred])
         n_reference = counters.reference
-        p = make_plan(pred, t_pred, s_pred, cycle, fallback=ref.start_at(i_pred) if reference_fallback else None)
+
+        def recovery() -> _Stretch | None:
+            return _recovery_stretch(closed_loop, ref, i_pred, n_plan, recovery_steps, road, vehicle, beta_max_rad)
+
+        p = make_plan(pred, t_pred, s_pred, cycle, fallback=ref.start_at(i_pred) if reference_fallback else None,
+                      recovery=recovery if recovery_steps > 0 else None)
         real_start = pred.to_array() if fallback_from_measured and counters.reference > n_reference else None
     # Never trade the committed plan for one that ends sooner: the old
     # plan's remainder is known to be drivable, a shorter new plan may
@@ -872,6 +971,57 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             t_design = time.perf_counter()
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
             counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_design)   # the gains are due at the switch too
+
+
+@dataclasses.dataclass(frozen=True)
+class _Stretch:
+    """Samples of the nominal car driven by the controller (closed loop):
+    times (n,) [s], states (n, 6), applied inputs (n, 2), unwrapped
+    progress (n,) and lateral offset (n,) [m]."""
+
+    t_s: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    s_m: np.ndarray
+    d_m: np.ndarray
+
+
+def _recovery_stretch(closed_loop: "ClosedLoopExecutor", ref: _Reference, i_pred: int, n_plan: int, steps: int,
+                      road: Road, vehicle: Vehicle, beta_max_rad: float) -> _Stretch | None:
+    """The ``steps`` steps after the switch (``n_plan`` steps after now, at
+    the committed reference's sample ``i_pred``) of the nominal car brought
+    back onto the committed reference by the controller, from the measured
+    state (:meth:`planner.tracking.TrackingExecutor.predict_stretch`); None
+    when its footprint leaves the road (exact rule) or its |beta| exceeds
+    ``beta_max_rad`` [rad]."""
+    x, u = closed_loop.predict_stretch(n_plan, steps)
+    dt = float(ref.t_s[1] - ref.t_s[0]) if ref.last >= 1 else 0.0
+    t = float(ref.t_s[i_pred]) + dt * np.arange(steps + 1)
+    s_near = ref.s_m[np.minimum(np.arange(i_pred, i_pred + steps + 1), ref.last)]
+    s = _driven_progress(road, x, s_near)
+    if np.any(np.abs(x[:, StateIndex.BETA]) > beta_max_rad) or not np.all(_footprint_on_road(road, vehicle, x, s)):
+        return None
+    _, d = road.to_frenet(x[:, StateIndex.X], x[:, StateIndex.Y], s_hint=road.wrap_s(s))
+    return _Stretch(t, x, u, s, np.asarray(d, dtype=float))
+
+
+def _after_stretch(stretch: _Stretch, plan: Plan) -> Plan:
+    """``plan``, searched from the last sample of ``stretch``, with the
+    stretch before it as one more leading segment (family
+    :attr:`planner.primitives.Family.TRACKED`; its start key unknown).
+    The stretch has as many steps as a primitive, so the plan's samples
+    stay evenly split between its segments."""
+    keys = plan.node_keys
+    if keys is not None:
+        keys = np.vstack([np.full((1, keys.shape[1]), np.nan), keys])
+    return dataclasses.replace(
+        plan, t_s=np.concatenate([stretch.t_s[:-1], plan.t_s]),
+        states=np.concatenate([stretch.states[:-1], plan.states]),
+        inputs=np.concatenate([stretch.inputs[:-1], plan.inputs]),
+        s_m=np.concatenate([stretch.s_m[:-1], plan.s_m]), d_m=np.concatenate([stretch.d_m[:-1], plan.d_m]),
+        node_states=np.vstack([stretch.states[:1], plan.node_states]),
+        families=np.concatenate([[int(Family.TRACKED)], plan.families]).astype(plan.families.dtype),
+        node_keys=keys)
 
 
 def _fault_free_prefix(plan: Plan, nominal_bad: np.ndarray) -> Plan | None:
@@ -960,6 +1110,8 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
     return DriveResult(status=status, completed=status == "finished", on_road=on_road,
                        finish_time_s=finish_t if status == "finished" else None, trajectory=traj,
                        plan_time_ms=np.asarray(counters.plan_time_ms, dtype=float), replans=counters.replans,
+                       cycle_cpu_ms=np.asarray(counters.cycle_cpu_ms, dtype=float),
+                       search_time_ms=np.asarray(counters.search_time_ms, dtype=float),
                        failed_plans=counters.failed, max_abs_beta_rad=traj.max_abs_beta_rad(),
                        drift_time_share=traj.drift_time_share(DRIFT_THRESHOLD_RAD), plans=counters.plans,
                        lap_times_s=tuple(np.diff(np.concatenate([[0.0], laps])).tolist()) if laps else (),
@@ -968,7 +1120,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        refine_fallbacks=dict(sorted(counters.refine_fallbacks.items())), tracking=tracking,
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
                        alternative_plans=counters.alternatives, stress_waived_plans=counters.stress_waived,
-                       prefix_plans=counters.prefix, late_plans=counters.late,
+                       prefix_plans=counters.prefix, recovered_plans=counters.recovered, late_plans=counters.late,
                        reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 

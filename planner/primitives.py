@@ -68,6 +68,10 @@ class Family(enum.IntEnum):
     #: Not a primitive: a stretch of a refined plan (:mod:`planner.refine`),
     #: so the family share of a drive counts the time driven on refined plans.
     REFINED = 4
+    #: Not a primitive: the first stretch of a closed-loop plan searched from
+    #: where the controller brings the measured car back onto the committed
+    #: reference (``closed_loop.recovery_root``; :mod:`planner.drive`).
+    TRACKED = 5
 
 
 class StartKey(NamedTuple):

@@ -596,6 +596,21 @@ class TrackingExecutor:
                               len(inputs))
         return xs[-1] if len(xs) else x
 
+    def predict_stretch(self, n_ahead: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal car driven by this controller along the committed
+        reference (its known actuators and dead time in the loop) from the
+        state at the last sample driven (:meth:`measured_state`): its states
+        (n + 1, 6) and applied inputs (n + 1, 2) from the ``n_ahead``-th step
+        ahead (the switch) to ``n`` steps after it. Always the closed-loop
+        prediction, whatever :attr:`prediction` says: it is how the car will
+        come back onto the reference. Past the reference's end the
+        controller holds its last sample."""
+        x = self.x_hat.copy()
+        a = self.a_est.copy()
+        xs, us = self._rollout(self.gains, x, a.copy(), deque(self.pending), self.acting, self.k_now, n_ahead + n)
+        xs, us = np.vstack([x[None, :], xs]), np.vstack([a[None, :], us])
+        return xs[n_ahead:], us[n_ahead:]
+
     def _rollout(self, gains: TrackingGains, x: np.ndarray, a: np.ndarray, pending: deque, acting: np.ndarray,
                  k0: int, n: int, step=None) -> tuple[np.ndarray, np.ndarray]:
         """``n`` steps of the nominal car under this controller along the

@@ -48,15 +48,22 @@ COLUMNS = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", 
 #: lap depends on the machine's speed [-]; and, for a closed loop, the
 #: cycles that committed the fault-free first primitives of a plan whose
 #: realisation failed, because the committed one ran out
-#: (``closed_loop.commit_prefix``) [-]; last, the wall time of the plan
+#: (``closed_loop.commit_prefix``) [-]; the wall time of the plan
 #: made before the start, while the car waits [ms] (the ``plan_time_*``
-#: columns are the replanning cycles' alone).
+#: columns are the replanning cycles' alone); last, for a closed loop, the
+#: cycles that committed the controller's stretch back onto the committed
+#: reference and a plan searched from its end (``closed_loop.recovery_root``) [-];
+#: the CPU time of the drive's thread in its slowest replanning cycle
+#: [ms] (far below ``plan_time_max_ms``, that cycle waited for a core); and
+#: the wall time of that cycle's searches [ms] (the rest of it went to the
+#: realisations and the LQR design).
 EXTRA_COLUMNS = ("s0_nominal_m", "surface_D", "unsafe_plans", "replans", "on_road", "ocp_status",
                  "ocp_iterations", "drive_wall_s", "ocp_wall_s", "refined_plans", "refine_fallbacks",
                  "plant", "reason", "end_s_m", "lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad",
                  "beta_error_rms_rad", "saturation_share", "unrealised_plans", "obstacles",
                  "D_scale_estimate", "D_scale_planned", "reference_plans", "alternative_plans",
-                 "stress_waived_plans", "late_plans", "prefix_plans", "first_plan_ms")
+                 "stress_waived_plans", "late_plans", "prefix_plans", "first_plan_ms", "recovered_plans",
+                 "plan_time_max_cpu_ms", "plan_time_max_search_ms")
 ALL_COLUMNS = COLUMNS + EXTRA_COLUMNS
 #: The plant of a stored row without one: a ``results.csv`` from before the
 #: ``plant`` column was driven with perfect actuation.

@@ -436,6 +436,7 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
         "plan_time_median_ms": stats[0], "plan_time_p95_ms": stats[1], "plan_time_max_ms": stats[2],
         "failed_plans": int(res.failed_plans), "unsafe_plans": int(res.unsafe_plans),
         "late_plans": int(res.late_plans), "first_plan_ms": res.first_plan_ms,
+        "plan_time_max_cpu_ms": res.slowest_cycle_cpu_ms, "plan_time_max_search_ms": res.slowest_cycle_search_ms,
         "replans": int(res.replans), "on_road": bool(res.on_road), "refined_plans": int(res.refined_plans),
         "refine_fallbacks": ";".join(f"{k}:{v}" for k, v in res.refine_fallbacks.items()),
         "reason": res.reason, "end_s_m": end_station(road, vehicle, res),
@@ -450,7 +451,7 @@ TRACKING_COLUMNS = ("lateral_error_rms_m", "lateral_error_max_m", "heading_error
 
 def _tracking_columns(res: Any) -> dict[str, Any]:
     """The :data:`TRACKING_COLUMNS`, ``unrealised_plans``, ``reference_plans``,
-    ``alternative_plans``, ``stress_waived_plans`` and ``prefix_plans`` of a drive, and
+    ``alternative_plans``, ``stress_waived_plans``, ``prefix_plans`` and ``recovered_plans`` of a drive, and
     with a friction estimate ``D_scale_estimate`` and ``D_scale_planned``
     (none with perfect actuation: the cells stay empty)."""
     if res.tracking is None:
@@ -460,7 +461,8 @@ def _tracking_columns(res: Any) -> dict[str, Any]:
                                                                "reference_plans": int(res.reference_plans),
                                                                "alternative_plans": int(res.alternative_plans),
                                                                "stress_waived_plans": int(res.stress_waived_plans),
-                                                               "prefix_plans": int(res.prefix_plans)}
+                                                               "prefix_plans": int(res.prefix_plans),
+                                                               "recovered_plans": int(res.recovered_plans)}
     friction = res.tracking.friction
     if friction is not None:
         out |= {"D_scale_estimate": float(friction["D_scale_estimate"]),

@@ -96,6 +96,37 @@ def test_drive_counts_the_cycles_whose_search_was_late(planner):
     assert drive(LatePlanner(planner, ()), start_state(planner.road, 12.0)).late_plans == 0
 
 
+class WaitingPlanner(_Wrapped):
+    """Wraps a planner; on the given cycles the plan waits 0.3 s before it
+    returns (as a drive waits for a core on a loaded machine), and its
+    wall time says so."""
+
+    def change(self, k, p):
+        import time
+
+        if k not in self.cycles:
+            return p
+        time.sleep(0.3)
+        return dataclasses.replace(p, stats=dataclasses.replace(p.stats, wall_time_ms=p.stats.wall_time_ms + 300.0))
+
+
+def test_the_slowest_cycles_cpu_time_tells_waiting_from_computing(planner):
+    """``cycle_cpu_ms`` holds the drive thread's CPU time in each replanning
+    cycle (as many as ``cycle_time_ms``). A cycle that waited 0.3 s without
+    computing is the slowest by wall time, and its CPU time
+    (``slowest_cycle_cpu_ms``, the sweep's ``plan_time_max_cpu_ms``) is at
+    least 0.25 s below its wall time. With perfect actuation a cycle's
+    wall time is its searches' (``search_time_ms``)."""
+    res = drive(WaitingPlanner(planner, {3}), start_state(planner.road, 12.0))
+    wall, cpu = res.cycle_time_ms, res.cycle_cpu_ms
+    assert res.completed and len(cpu) == len(wall) == res.replans - 1 and np.all(cpu > 0.0)
+    assert int(np.argmax(wall)) == 2 and wall[2] >= 300.0
+    assert res.slowest_cycle_cpu_ms == cpu[2] < wall[2] - 250.0
+    # perfect actuation: a cycle is its searches
+    assert res.slowest_cycle_search_ms == wall[2]
+    np.testing.assert_array_equal(res.search_time_ms, res.plan_time_ms)
+
+
 def test_the_first_plan_is_made_without_the_deadline(manifold):
     """The plan made before the start (the car waits for it) ignores
     ``timing.search_deadline_s``; every later cycle keeps it. With a
@@ -392,6 +423,15 @@ class _OffsetPrediction(_SpinningPlant):
             x[1] += 40.0                                     # StateIndex.Y: beside the road
         return x
 
+    def predict_stretch(self, n_ahead, n):
+        """The car back on its reference only after the stretch: its first
+        state is the prediction (40 m beside the road in the window)."""
+        t_ref, x_ref = self.ref
+        i = int(np.argmin(np.abs(t_ref - (self.t_last + n_ahead * 0.02))))
+        x = np.array(x_ref[i:i + n + 1], dtype=float)
+        x[0] = self.predict(np.zeros((n_ahead, 2)))
+        return x, np.zeros((len(x), 2))
+
 
 @pytest.mark.parametrize("fallback,realised_from", [(True, "reference"), (True, "measured"),
                                                      (False, "measured")])
@@ -405,7 +445,9 @@ def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallb
     predicted car (``measured``, the car 40 m beside the road), each
     realisation starts exactly there, off the road, so none is committed
     (``unrealised_plans``) and the committed plan runs on. Without the
-    fallback those cycles fail and the committed plan runs on."""
+    fallback those cycles fail and the committed plan runs on (the
+    recovery root, on by default, refuses each: the controller's stretch
+    back starts beside the road)."""
     road = planner.road
     cfg = planner.config.replace(closed_loop={"reference_fallback": fallback,
                                               "fallback_realised_from": realised_from})
@@ -414,7 +456,7 @@ def test_no_plan_from_the_measured_state_plans_from_the_reference(planner, fallb
     res = drive(p, start_state(road, 12.0), executor=ex)
     assert res.completed and res.on_road
     if not fallback:
-        assert res.failed_plans == 4 and res.reference_plans == 0
+        assert res.failed_plans == 4 and res.reference_plans == 0 and res.recovered_plans == 0
         assert all(x is None for x in ex.starts)
         return
     assert res.failed_plans == 0 and res.reference_plans == 4
@@ -464,6 +506,98 @@ def test_the_reference_fallback_search_keeps_the_cycles_deadline(planner, realti
         assert t_first - 0.01 <= second["deadline_s"] - 0.55 <= t_first
     else:
         assert second == {}
+
+
+class _RecoveringFollower(_OffsetPrediction):
+    """A closed-loop executor whose car follows the plan exactly, and whose
+    recovery stretch (:meth:`predict_stretch`) is the committed
+    reference's own samples from the switch on (the car is on it)."""
+
+    def __init__(self):
+        super().__init__(math.inf, math.inf)
+
+    def commit(self, t_s, states, inputs):
+        super().commit(t_s, states, inputs)
+        self.ref_inputs = np.asarray(inputs)
+
+    def predict_stretch(self, n_ahead, n):
+        t_ref, x_ref = self.ref
+        i = int(np.argmin(np.abs(t_ref - (self.t_last + n_ahead * 0.02))))
+        assert i + n < len(t_ref)
+        return x_ref[i:i + n + 1].copy(), self.ref_inputs[i:i + n + 1].copy()
+
+
+class _RefusingPlanner(_Wrapped):
+    """A planner whose calls numbered in ``cycles`` find no plan: they search
+    from the root moved 40 m beside the road instead."""
+
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True, **deadline):
+        k, self.calls = self.calls, self.calls + 1
+        if k in self.cycles:
+            state = dataclasses.replace(state, y_m=state.y_m + 40.0)
+        return self.inner.plan(state, t0_s, s_ref_m, keep_tree, realtime, **deadline)
+
+
+@pytest.mark.parametrize("recovery", [False, True])
+def test_no_plan_from_the_measured_state_plans_after_the_controllers_stretch_back(planner, recovery):
+    """Closed loop, ``closed_loop.recovery_root``: a cycle with no plan from
+    the predicted car (calls 2 and 4 of the planner fail) commits the
+    controller's stretch back onto the committed reference, one
+    primitive's time, then a plan searched from the stretch's end (the
+    next call, which succeeds): no failed cycle, ``recovered_plans`` 2,
+    and the lap finishes on the road. The committed plan's first segment
+    is the stretch (family ``TRACKED``, start key unknown), the times stay
+    evenly spaced, and the searched plan starts where the stretch ends.
+    Without the option the two cycles fail and the committed plan runs on."""
+    from planner.primitives import Family
+
+    cfg = planner.config.replace(closed_loop={"recovery_root": recovery})
+    p = _RefusingPlanner(Planner(planner.manifold, planner.road, planner.vehicle, planner.surface, cfg), {2, 4})
+    res = drive(p, start_state(planner.road, 12.0), executor=_RecoveringFollower(), keep_plans=True)
+    assert res.completed and res.on_road
+    if not recovery:
+        assert res.failed_plans == 2 and res.recovered_plans == 0 and "tracked" not in res.family_share
+        return
+    assert res.failed_plans == 0 and res.recovered_plans == 2
+    assert res.family_share["tracked"] > 0.0
+    M = cfg.timing.steps_per_primitive
+    joined = [q for q in res.plans if q.feasible and q.families[0] == Family.TRACKED]
+    assert len(joined) == 2
+    for q in joined:
+        assert np.allclose(np.diff(q.t_s), cfg.timing.integration_step_s, rtol=0.0, atol=1e-9)
+        assert len(q.t_s) == q.depth * M + 1 and np.all(q.families[1:] != Family.TRACKED)
+        assert np.all(np.isnan(q.node_keys[0])) and np.all(np.isfinite(q.node_keys[1:]))
+        assert np.array_equal(q.node_states[1], q.states[M])
+
+
+def test_a_recovery_stretch_that_leaves_the_road_or_spins_gives_no_root(planner):
+    """:func:`planner.drive._recovery_stretch`: the committed reference's own
+    samples are a stretch (on the road, within the side-slip bound); moved
+    40 m beside the road from its 20th sample on, or with beta 1.4 rad there
+    (past ``beta_max_rad``, 1.3), the stretch is refused (None: the cycle fails)."""
+    from planner.drive import _Reference, _recovery_stretch
+
+    plan = planner.plan(start_state(planner.road, 12.0))
+    ref = _Reference.of(plan)
+
+    class Fake:
+        def __init__(self, dy=0.0, beta=None):
+            self.dy, self.beta = dy, beta
+
+        def predict_stretch(self, n_ahead, n):
+            x = plan.states[n_ahead:n_ahead + n + 1].copy()
+            x[20:, 1] += self.dy
+            if self.beta is not None:
+                x[20:, 4] = self.beta                        # StateIndex.BETA
+            return x, plan.inputs[n_ahead:n_ahead + n + 1].copy()
+
+    args = (ref, 10, 10, 40, planner.road, planner.vehicle, 1.3)
+    ok = _recovery_stretch(Fake(), *args)
+    assert ok is not None and len(ok.t_s) == 41 and np.array_equal(ok.states, plan.states[10:51])
+    assert np.allclose(ok.t_s, plan.t_s[10:51], rtol=0.0, atol=1e-9)
+    assert np.allclose(ok.s_m, plan.s_m[10:51], rtol=0.0, atol=1e-6)
+    assert _recovery_stretch(Fake(dy=40.0), *args) is None
+    assert _recovery_stretch(Fake(beta=1.4), *args) is None
 
 
 class _PickyRealisation(_OffsetPrediction):

@@ -183,7 +183,8 @@ def test_ideal_plant_drive_equals_the_open_loop_drive_bit_for_bit(tmp_path, monk
 
 def test_lagged_plant_drive(tmp_path, monkeypatch):
     """The U-turn with the lagged plant: on the road to the end, the
-    summary's tracking figures, the command columns, the rate limit."""
+    summary's tracking figures, the command columns, the rate limit, and
+    the slowest cycle's split (searches, then realisation and design)."""
     code, out = _cli_drive(tmp_path, monkeypatch, "lagged", "--plant", "lagged")
     summary = json.loads((out / "summary.json").read_text())
     assert code == 0 and summary["completed"] and summary["on_road"]
@@ -193,6 +194,11 @@ def test_lagged_plant_drive(tmp_path, monkeypatch):
         assert math.isfinite(tk[key]), key
     assert tk["lateral_error_rms_m"] < 0.3 and tk["lateral_error_max_m"] < 1.0
     assert summary["plant"]["name"] == "lagged" and summary["plant"]["steer_rate_max_radps"] == 3.0
+    # the slowest cycle: its searches are a part of it (the realisation and LQR design the rest), and
+    # the drive's thread computed for some of it
+    pt = summary["plan_time_ms"]
+    assert 0.0 < pt["max_cycle_search"] < pt["max"] and 0.0 < pt["max_cycle_cpu"]
+    assert tk["recovered_plans"] == 0
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert tuple(header) == TRAJECTORY_COLUMNS + COMMAND_COLUMNS
     tr = Trajectory.from_csv(out / "trajectory.csv")
@@ -364,3 +370,33 @@ def test_the_compiled_controller_gives_the_same_gains_and_realisations_bit_for_b
         assert all(np.array_equal(a, b) for a, b in zip(r_vm.stressed, r_c.stressed))
         assert np.max(np.abs(r_c.states - plan.states)) > 1e-4      # a real rollout, not the plan handed back
 
+
+
+def test_the_recovery_stretch_is_the_drive_the_controller_will_make():
+    """:meth:`TrackingExecutor.predict_stretch` (``closed_loop.recovery_root``):
+    the true car starts 0.3 m left of a straight at 12 m/s and 0.05 rad
+    off (the lagged plant without noise, so the truth is the nominal car).
+    After 0.4 s driven, the stretch from the switch 0.2 s ahead to 1.6 s
+    after it starts at the closed-loop prediction
+    (:meth:`TrackingExecutor.predict`), and it is the drive the executor then
+    makes, to 1e-6: the car drifts out to 0.53 m, then the controller
+    brings it back to 0.14 m; the applied steering keeps the rate limit."""
+    n = 400
+    states = np.zeros((n, 6))
+    states[:, S.X], states[:, S.V] = 12.0 * DT * np.arange(n), 12.0
+    inputs = np.zeros((n, 2))
+    plant = dataclasses.replace(load_plant("lagged"), noise_sigma=QUIET)
+    veh, sur = load_vehicle(), load_surface()
+    t = DT * np.arange(n)
+    ex = TrackingExecutor(plant, veh, sur, DT, _offset(states[0], 0.3, 0.05), inputs[0])
+    ex.commit(t, states, inputs)
+    ex.execute(t[1:21], states[1:21], inputs[1:21])
+    x, u = ex.predict_stretch(10, 80)
+    assert x.shape == (81, 6) and u.shape == (81, 2)
+    assert np.allclose(x[0], ex.predict(inputs[21:31]), rtol=0.0, atol=1e-12)
+    driven, applied = ex.execute(t[21:111], states[21:111], inputs[21:111])
+    assert np.allclose(x, driven[9:], rtol=0.0, atol=1e-6)
+    assert np.allclose(u, applied[9:], rtol=0.0, atol=1e-6)
+    lat = np.abs(path_frame_errors(x, states[30:111])["lateral_m"])
+    assert 0.50 < lat[0] < np.max(lat) < 0.55 and lat[-1] < 0.15
+    assert np.max(np.abs(np.diff(u[:, InputIndex.DELTA]))) <= plant.steer_rate_max_radps * DT + 1e-9
