@@ -920,8 +920,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                 s_plan = p.s_m
 
                 def nominal_ok(x: np.ndarray) -> bool:
-                    return bool(np.all(np.abs(x[:, StateIndex.BETA]) <= beta_max_rad)
-                                and np.all(_footprint_on_road(road, vehicle, x, s_plan)))
+                    return _within_bounds(road, vehicle, x, s_plan, beta_max_rad)
 
                 extra = {} if real_start is None else {"start": real_start}
                 real = closed_loop.realise(p.t_s, p.states, p.inputs, nominal_ok=nominal_ok, **extra)
@@ -973,6 +972,14 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_design)   # the gains are due at the switch too
 
 
+def _within_bounds(road: Road, vehicle: Vehicle, states: np.ndarray, s_m: np.ndarray, beta_max_rad: float) -> bool:
+    """True if the nominal car's ``states`` (n, 6) keep |beta| within
+    ``beta_max_rad`` [rad] and the footprint on the road (exact rule;
+    ``s_m`` (n,) the unwrapped progress as the hint)."""
+    return bool(np.all(np.abs(states[:, StateIndex.BETA]) <= beta_max_rad)
+                and np.all(_footprint_on_road(road, vehicle, states, s_m)))
+
+
 @dataclasses.dataclass(frozen=True)
 class _Stretch:
     """Samples of the nominal car driven by the controller (closed loop):
@@ -999,7 +1006,7 @@ def _recovery_stretch(closed_loop: "ClosedLoopExecutor", ref: _Reference, i_pred
     t = float(ref.t_s[i_pred]) + dt * np.arange(steps + 1)
     s_near = ref.s_m[np.minimum(np.arange(i_pred, i_pred + steps + 1), ref.last)]
     s = _driven_progress(road, x, s_near)
-    if np.any(np.abs(x[:, StateIndex.BETA]) > beta_max_rad) or not np.all(_footprint_on_road(road, vehicle, x, s)):
+    if not _within_bounds(road, vehicle, x, s, beta_max_rad):
         return None
     _, d = road.to_frenet(x[:, StateIndex.X], x[:, StateIndex.Y], s_hint=road.wrap_s(s))
     return _Stretch(t, x, u, s, np.asarray(d, dtype=float))

@@ -592,9 +592,7 @@ class TrackingExecutor:
             for u in np.asarray(inputs, dtype=float):
                 x = np.asarray(self._nominal_step(x, np.repeat(u[:, None], cols, axis=1))).ravel()
             return x
-        xs, _ = self._rollout(self.gains, x, self.a_est.copy(), deque(self.pending), self.acting, self.k_now,
-                              len(inputs))
-        return xs[-1] if len(xs) else x
+        return self.predict_stretch(len(inputs), 0)[0][0]
 
     def predict_stretch(self, n_ahead: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The nominal car driven by this controller along the committed
