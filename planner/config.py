@@ -90,6 +90,11 @@ class TimingConfig:
         doc="wall-clock deadline of a cycle's searches, from the start of the cycle (0 = none): the first "
             "search stops there with its best partial plan, and no improvement search runs past it; keeps every "
             "cycle within T_rep on a slow or loaded machine, but a lap on which it fires depends on the machine")
+    collector_between_cycles: bool = field(
+        bool, doc="pause Python's cyclic garbage collector during each replanning cycle of a drive, so that its "
+                  "full collections (tens to hundreds of ms on the planner's heap) run between cycles, not inside "
+                  "a search; the plans are the same either way, only the cycles' timing moves (false = the "
+                  "collector runs whenever Python triggers it)")
 
     @property
     def steps_per_primitive(self) -> int:

@@ -35,7 +35,9 @@ leaves no gap the car fits through ends the drive ``no_plan`` with the
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import logging
 import math
 import time
@@ -601,20 +603,42 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         _report(progress, cycle, driven, s_start, goal_s, None)
         cycle += 1
         n_timed, cpu0 = len(counters.plan_time_ms), time.thread_time()
-        _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
-                road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
-                reference_fallback=cl_cfg.reference_fallback,
-                fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
-                alternative=make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None else None,
-                alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
-                commit_prefix=cl_cfg.commit_prefix,
-                recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0)
+        with _collector_paused(timing.collector_between_cycles):
+            _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
+                    road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
+                    reference_fallback=cl_cfg.reference_fallback,
+                    fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
+                    alternative=(make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None
+                                 else None),
+                    alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
+                    commit_prefix=cl_cfg.commit_prefix,
+                    recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0)
         if len(counters.plan_time_ms) > n_timed:
             counters.cycle_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
     _report(progress, cycle, driven, s_start, goal_s, status)
     reason = (f"blocked at s = {float(road.wrap_s(ref.s_m[ref.last])):.1f} m" if status == "no_plan" else None)
     return _result(status=status, finish_t=finish_t, driven=driven, counters=counters, road=road, vehicle=true_car,
                    executor=executor if closed else None, reason=reason)
+
+
+@contextlib.contextmanager
+def _collector_paused(pause: bool):
+    """Pause Python's cyclic garbage collector for one replanning cycle
+    (``timing.collector_between_cycles``), so that a full collection of the
+    planner's heap, which takes tens to hundreds of ms, runs between cycles,
+    while the car drives on its plan, and never inside a search. Reference
+    counting still frees everything that is not in a reference cycle; what
+    is, the collector takes after the cycle. The collector is a process-wide
+    switch: it is turned back on only if it was on, and only by the cycle
+    that turned it off."""
+    if not pause or not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
 
 
 def _report(progress: Callable[[DriveProgress], None] | None, cycle: int, driven: DrivenSamples, s_start: float,

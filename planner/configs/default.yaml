@@ -14,6 +14,7 @@ timing:                        # time discretisation and node budget
   max_expansions: 1000         # [-] N_timeout, node budget (closed nodes) per search (paper: 600)
   max_batches: 0               # [-] primitive batches (cache misses) the first search may compute (0 = no bound)
   search_deadline_s: 0.55      # [s] wall-clock deadline of a cycle's searches (0 = none): every cycle within T_rep; a lap on which it fires (late_plans > 0) depends on the machine
+  collector_between_cycles: true  # pause the garbage collector during each replanning cycle (it runs between them): no full collection inside a search (timing only, the plans are the same)
 
 grid:                          # hybrid A* grid cells
   cell_s_m: 3.0                # [m] along the road

@@ -127,6 +127,50 @@ def test_the_slowest_cycles_cpu_time_tells_waiting_from_computing(planner):
     np.testing.assert_array_equal(res.search_time_ms, res.plan_time_ms)
 
 
+class CollectorWatch(_Wrapped):
+    """Wraps a planner; records, per call, whether Python's cyclic garbage
+    collector was on while the plan was made. ``config`` may replace the
+    drive's config (the inner planner plans as before)."""
+
+    def __init__(self, inner, config=None):
+        super().__init__(inner, ())
+        self.config = config or inner.config
+        self.collector_on = []
+
+    def change(self, k, p):
+        import gc
+
+        self.collector_on.append(gc.isenabled())
+        return p
+
+
+def test_the_garbage_collector_waits_between_replanning_cycles(planner):
+    """``timing.collector_between_cycles`` (default true): every cycle's
+    searches run with the collector paused, the plan made before the start
+    with it on, and the drive leaves it on. The plans are the same bit for
+    bit as with the option off, when the collector is on throughout. A
+    caller who turned the collector off keeps it off."""
+    import gc
+
+    assert planner.config.timing.collector_between_cycles and gc.isenabled()
+    paused = CollectorWatch(planner)
+    a = drive(paused, start_state(planner.road, 12.0))
+    assert a.completed and len(paused.collector_on) == a.replans >= 10
+    assert paused.collector_on[0] and not any(paused.collector_on[1:]) and gc.isenabled()
+    free = CollectorWatch(planner, planner.config.replace(timing={"collector_between_cycles": False}))
+    b = drive(free, start_state(planner.road, 12.0))
+    assert all(free.collector_on) and len(free.collector_on) == b.replans
+    for name in ("t_s", "x_m", "y_m", "psi_rad", "v_mps", "beta_rad", "yaw_rate_radps", "delta_rad", "lam"):
+        np.testing.assert_array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name))
+    gc.disable()
+    try:
+        off = CollectorWatch(planner)
+        drive(off, start_state(planner.road, 12.0), max_time_s=3.0)
+        assert not any(off.collector_on) and not gc.isenabled()
+    finally:
+        gc.enable()
+
+
 def test_the_first_plan_is_made_without_the_deadline(manifold):
     """The plan made before the start (the car waits for it) ignores
     ``timing.search_deadline_s``; every later cycle keeps it. With a
