@@ -124,7 +124,7 @@ def test_readme_links_and_length():
         if re.match(r"[a-z]+://", link):
             continue
         path, _, anchor = link.partition("#")
-        target = ROOT / path
+        target = ROOT / path if path else readme        # '#heading': a heading of the README itself
         assert target.is_file(), f"{readme.name}: {link}: no such file"
         if anchor:
             assert anchor in _anchors(target), f"{readme.name}: {link}: no such heading"
