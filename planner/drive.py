@@ -749,9 +749,16 @@ def _execute_segment(executor: Executor, ref: _Reference, n_rep: int, road: Road
 def _driven_progress(road: Road, states: np.ndarray, s_ref_m: np.ndarray) -> np.ndarray:
     """(n,) unwrapped progress [m] of driven ``states`` (n, 6): their
     stations, taken near the reference's progress ``s_ref_m`` (n,)."""
+    return _driven_frenet(road, states, s_ref_m)[0]
+
+
+def _driven_frenet(road: Road, states: np.ndarray, s_ref_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) unwrapped progress [m] and (n,) lateral offset [m] of driven
+    ``states`` (n, 6), from one projection near the reference's progress
+    ``s_ref_m`` (n,)."""
     S = StateIndex
-    s, _ = road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=road.wrap_s(s_ref_m))
-    return np.asarray(road.unwrap_progress(s, s_ref_m), dtype=float)
+    s, d = road.to_frenet(states[:, S.X], states[:, S.Y], s_hint=road.wrap_s(s_ref_m))
+    return np.asarray(road.unwrap_progress(s, s_ref_m), dtype=float), np.asarray(d, dtype=float)
 
 
 def _count_laps(road: Road, counters: DriveCounters, t: np.ndarray, s: np.ndarray, next_lap_s: float,
@@ -1029,11 +1036,10 @@ def _recovery_stretch(closed_loop: "ClosedLoopExecutor", ref: _Reference, i_pred
     dt = float(ref.t_s[1] - ref.t_s[0]) if ref.last >= 1 else 0.0
     t = float(ref.t_s[i_pred]) + dt * np.arange(steps + 1)
     s_near = ref.s_m[np.minimum(np.arange(i_pred, i_pred + steps + 1), ref.last)]
-    s = _driven_progress(road, x, s_near)
+    s, d = _driven_frenet(road, x, s_near)
     if not _within_bounds(road, vehicle, x, s, beta_max_rad):
         return None
-    _, d = road.to_frenet(x[:, StateIndex.X], x[:, StateIndex.Y], s_hint=road.wrap_s(s))
-    return _Stretch(t, x, u, s, np.asarray(d, dtype=float))
+    return _Stretch(t, x, u, s, d)
 
 
 def _after_stretch(stretch: _Stretch, plan: Plan) -> Plan:
