@@ -404,6 +404,11 @@ class ClosedLoopConfig:
         doc="a plan is committed only if, driven by the controller on the nominal car with the tyres' peak "
             "friction D this share lower and higher, it also keeps |side-slip| <= beta_max_rad (0 = off): "
             "a plan only the exact model can follow spins the real car")
+    stress_inertia_share: float = field(
+        float, "", low=0.0, high=0.5,
+        doc="a plan is committed only if, driven by the controller on the nominal car with its yaw inertia this "
+            "share lower and higher, it also keeps |side-slip| <= beta_max_rad (0 = off): a drift's exit timed to "
+            "the model's exact yaw response spins a car that turns a little faster or slower")
     esm_moves: bool = field(bool, doc="false = tracked plans keep only the ESM family's child that holds the "
                                       "start's equilibrium (its offsets set to 0): a move between equilibria ramps "
                                       "the states linearly while the inputs ramp, which the model does not "

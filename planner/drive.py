@@ -1097,7 +1097,7 @@ def _realisation_faults(real, road: Road, vehicle: Vehicle, s_m: np.ndarray,
     if np.any(beta > beta_max_rad):
         why = f"reaches |beta| {np.max(beta):.2f} rad"
     elif np.any(stressed):
-        why = f"reaches |beta| > {beta_max_rad:.2f} rad on a car with a little more or less grip"
+        why = f"reaches |beta| > {beta_max_rad:.2f} rad on a stressed car (a little more or less grip or yaw inertia)"
     elif np.any(off):
         why = "leaves the road"
     return bad, why, (beta > beta_max_rad) | off
@@ -1256,7 +1256,7 @@ def planner_for_plant(manifold, road: Road, vehicle: Vehicle, surface, config: P
                                      plant.noise_sigma.as_array(), forgetting=cl.friction_forgetting)
     executor = TrackingExecutor(plant, vehicle, surface, config.timing.integration_step_s, start.to_array(),
                                 start.inputs_array(), stress_friction_share=cl.stress_friction_share,
-                                friction=friction, compiled=True)
+                                stress_inertia_share=cl.stress_inertia_share, friction=friction, compiled=True)
     if friction is None:
         return Planner(manifold, road, vehicle, surface, config, threads=threads, tracked=True), executor
     from esm.manifold import load_or_build

@@ -411,6 +411,11 @@ class TrackingExecutor:
             nominal car with the tyres' peak friction D this share [-] lower
             and higher (0, the default: only on the nominal car; the drive
             takes ``closed_loop.stress_friction_share``).
+        stress_inertia_share: :meth:`realise` also drives each plan on the
+            nominal car with its yaw inertia this share [-] lower and higher
+            (0, the default: not; the drive takes
+            ``closed_loop.stress_inertia_share``): a plan that flicks the
+            car out of a drift only at the model's exact yaw response.
         friction: a :class:`planner.friction.FrictionEstimator` fed with
             every control step's measured state and applied inputs (the
             steering angle and rear slip sensors), or None (the default).
@@ -430,14 +435,19 @@ class TrackingExecutor:
                  start_states: np.ndarray, start_inputs: np.ndarray,
                  weights: TrackingWeights = TrackingWeights(), prediction: str = "closed_loop",
                  estimator: EstimatorNoise | None = EstimatorNoise(), stress_friction_share: float = 0.0,
-                 friction=None, compiled: bool = False):
+                 friction=None, compiled: bool = False, stress_inertia_share: float = 0.0):
         if prediction not in PREDICTIONS:
             raise PlannerError(f"tracking: prediction is {prediction!r}; allowed: {', '.join(PREDICTIONS)}")
         if not 0.0 <= stress_friction_share < 1.0:
             raise PlannerError(f"tracking: stress_friction_share is {stress_friction_share}; allowed: [0, 1)")
+        if not 0.0 <= stress_inertia_share < 1.0:
+            raise PlannerError(f"tracking: stress_inertia_share is {stress_inertia_share}; allowed: [0, 1)")
         #: Relative changes of the peak friction D of the cars a plan is also
         #: realised on (:meth:`realise`): ``(-share, +share)``, or none.
         self.stress_friction = ((-stress_friction_share, stress_friction_share) if stress_friction_share > 0 else ())
+        #: Relative changes of the yaw inertia of the cars a plan is also
+        #: realised on (after the friction ones): ``(-share, +share)``, or none.
+        self.stress_inertia = ((-stress_inertia_share, stress_inertia_share) if stress_inertia_share > 0 else ())
         self.prediction = prediction
         self.plant = plant
         self.step_s = float(step_s)
@@ -479,9 +489,12 @@ class TrackingExecutor:
         self.controller = TrackingController(self.vehicle, surface, self.plant, self.step_s, self.weights,
                                              compiled=self.compiled)
         self._nominal_step = plant_step_function(self.vehicle, surface, self.step_s, MODEL_SUBSTEPS)
+        veh = self.vehicle
         self._stress_steps = tuple(
-            plant_step_function(self.vehicle, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
-                                MODEL_SUBSTEPS) for f in self.stress_friction)
+            plant_step_function(veh, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
+                                MODEL_SUBSTEPS) for f in self.stress_friction) + tuple(
+            plant_step_function(dataclasses.replace(veh, yaw_inertia_kgm2=veh.yaw_inertia_kgm2 * (1.0 + f)),
+                                surface, self.step_s, MODEL_SUBSTEPS) for f in self.stress_inertia)
         # the closed-loop step of each car (0 nominal, then the stressed ones), compiled here, never in a cycle
         loop_steps = [self._closed_loop_step(step) for step in (self._nominal_step, *self._stress_steps)]
         if self.compiled:
@@ -697,6 +710,8 @@ class TrackingExecutor:
         peak friction is that share lower and higher (the
         :class:`Realisation`'s ``stressed``): a plan only the exact model
         can follow (a flip at 24 m/s on a knife's edge) falls apart there.
+        With a ``stress_inertia_share``, so does the car whose yaw inertia
+        is that share lower and higher.
         The stressed cars are not driven when ``nominal_ok``, given the
         nominal car's states (N, 6), returns False (the plan is rejected
         anyway). The cost is one LQR design and N steps per car."""
@@ -756,7 +771,8 @@ class Realisation:
         states: (N, 6) the nominal car's states at the plan's samples.
         inputs: (N, 2) the inputs its actuators applied.
         stressed: the states (N, 6) of the same drive on each stressed car
-            (:attr:`TrackingExecutor.stress_friction`; empty without).
+            (:attr:`TrackingExecutor.stress_friction`, then
+            :attr:`TrackingExecutor.stress_inertia`; empty without).
     """
 
     states: np.ndarray

@@ -142,6 +142,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)
   esm_moves: false             # tracked plans: the ESM family only holds the start's equilibrium (its moves are not trajectories of the model)
   stress_friction_share: 0.05   # [-] a plan is also realised with D this share lower and higher; it must keep |beta| <= beta_max_rad there too (0 = off)
+  stress_inertia_share: 0.1    # [-] ... and with the yaw inertia this share lower and higher (0 = off)
   improve_searches: false       # tracked plans: the first search only (with the improvement searches Oschersleben from s0 = 1846 m and, before the line guidance, BrandsHatch left the road under lagged)
   reference_fallback: false     # tracked plans: true = no plan from the measured car's predicted state -> search again from the committed reference's state there (measured twice: Oschersleben from s0 = 1846 m then left the road, under lagged and, realised from the measured car, with D +15 %)
   recovery_root: true           # tracked plans: still no plan from the measured car -> the controller's stretch back onto the committed reference (one primitive's time), then a search from its end (false = a failed cycle; measured 2026-12-24 in the mismatch sweep, two runs: 2 and 4 failed cycles in the 50 and 52 finished drives, against 11 in 51 without it)

@@ -400,3 +400,59 @@ def test_the_recovery_stretch_is_the_drive_the_controller_will_make():
     lat = np.abs(path_frame_errors(x, states[30:111])["lateral_m"])
     assert 0.50 < lat[0] < np.max(lat) < 0.55 and lat[-1] < 0.15
     assert np.max(np.abs(np.diff(u[:, InputIndex.DELTA]))) <= plant.steer_rate_max_radps * DT + 1e-9
+
+
+def test_the_yaw_inertia_stressed_cars_hold_a_steady_drift_and_part_in_a_transient():
+    """``stress_inertia_share`` (``closed_loop.stress_inertia_share``): the
+    plan is also driven on the cars with the yaw inertia 10 % lower and
+    higher, after the friction-stressed ones. A steady drift needs no yaw
+    moment, so the yaw inertia does not enter it: both cars hold the drift
+    as the nominal car does (to 1e-6), while the friction-stressed cars
+    drift off it. On a reference the model does not reproduce (the
+    drift's yaw rate 10 % low), the controller must turn the car, and the
+    two inertias answer differently: their paths part by more than a
+    millimetre. A share of 1 or more is rejected."""
+    v, delta, lam = _drift_equilibrium()
+    n = 200
+    states = _circle(v, -0.4, 15.0, n)
+    inputs = np.tile([delta, lam], (n, 1))
+    plant = dataclasses.replace(load_plant("lagged"), noise_sigma=QUIET)
+    ex = TrackingExecutor(plant, load_vehicle(), load_surface(), DT, states[0], inputs[0],
+                          stress_friction_share=0.05, stress_inertia_share=0.1)
+    assert ex.stress_friction == (-0.05, 0.05) and ex.stress_inertia == (-0.1, 0.1)
+    real = ex.realise(DT * np.arange(n), states, inputs)
+    assert len(real.stressed) == 4
+    grip_low, grip_high, light, heavy = real.stressed
+    for x in (light, heavy):
+        assert np.max(np.abs(x - states)) < 1e-6
+    for x in (grip_low, grip_high):
+        assert np.max(np.hypot(x[:, S.X] - states[:, S.X], x[:, S.Y] - states[:, S.Y])) > 0.01
+    bad = states.copy()
+    bad[:, S.R] *= 0.9
+    real = ex.realise(DT * np.arange(n), bad, inputs)
+    _, _, light, heavy = real.stressed
+    assert np.max(np.hypot(light[:, S.X] - heavy[:, S.X], light[:, S.Y] - heavy[:, S.Y])) > 1e-3
+    from planner.errors import PlannerError
+
+    with pytest.raises(PlannerError, match="stress_inertia_share"):
+        TrackingExecutor(plant, load_vehicle(), load_surface(), DT, states[0], inputs[0], stress_inertia_share=1.0)
+
+
+def test_the_drive_gives_its_executor_the_configs_stressed_cars(manifold):
+    """:func:`planner.drive.planner_for_plant` with the default config: a
+    tracked plant's executor realises each plan on the cars with D 5 %
+    lower and higher and with the yaw inertia 10 % lower and higher
+    (``closed_loop.stress_friction_share``, ``stress_inertia_share``); the
+    ideal plant has no executor."""
+    from planner.drive import planner_for_plant, start_state
+    from planner.road import load_road
+
+    cfg = load_planner_config()
+    assert (cfg.closed_loop.stress_friction_share, cfg.closed_loop.stress_inertia_share) == (0.05, 0.1)
+    road, veh, sur = load_road("uturn"), load_vehicle(), load_surface()
+    start = start_state(road, 12.0)
+    _, ex = planner_for_plant(manifold, road, veh, sur, cfg, load_plant("lagged"), start, threads=1)
+    assert ex.stress_friction == (-0.05, 0.05) and ex.stress_inertia == (-0.1, 0.1)
+    assert len(ex._stress_steps) == 4
+    _, none = planner_for_plant(manifold, road, veh, sur, cfg, load_plant("ideal"), start, threads=1)
+    assert none is None
