@@ -710,7 +710,7 @@ class TrackingExecutor:
         peak friction is that share lower and higher (the
         :class:`Realisation`'s ``stressed``): a plan only the exact model
         can follow (a flip at 24 m/s on a knife's edge) falls apart there.
-        With a ``stress_inertia_share``, so does the car whose yaw inertia
+        With a ``stress_inertia_share``, so do the cars whose yaw inertia
         is that share lower and higher.
         The stressed cars are not driven when ``nominal_ok``, given the
         nominal car's states (N, 6), returns False (the plan is rejected
