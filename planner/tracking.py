@@ -490,11 +490,10 @@ class TrackingExecutor:
                                              compiled=self.compiled)
         self._nominal_step = plant_step_function(self.vehicle, surface, self.step_s, MODEL_SUBSTEPS)
         veh = self.vehicle
-        self._stress_steps = tuple(
-            plant_step_function(veh, dataclasses.replace(surface, D=surface.D * (1.0 + f)), self.step_s,
-                                MODEL_SUBSTEPS) for f in self.stress_friction) + tuple(
-            plant_step_function(dataclasses.replace(veh, yaw_inertia_kgm2=veh.yaw_inertia_kgm2 * (1.0 + f)),
-                                surface, self.step_s, MODEL_SUBSTEPS) for f in self.stress_inertia)
+        stressed_cars = ([(veh, dataclasses.replace(surface, D=surface.D * (1.0 + f))) for f in self.stress_friction]
+                         + [(dataclasses.replace(veh, yaw_inertia_kgm2=veh.yaw_inertia_kgm2 * (1.0 + f)), surface)
+                            for f in self.stress_inertia])
+        self._stress_steps = tuple(plant_step_function(v, s, self.step_s, MODEL_SUBSTEPS) for v, s in stressed_cars)
         # the closed-loop step of each car (0 nominal, then the stressed ones), compiled here, never in a cycle
         loop_steps = [self._closed_loop_step(step) for step in (self._nominal_step, *self._stress_steps)]
         if self.compiled:
