@@ -372,6 +372,11 @@ class ClosedLoopConfig:
                                                "road's tightest inside edge: on the road over the first half of "
                                                "the primitive, road.road_margin_m over the second (false = the "
                                                "cycle fails); used only with local_sagitta false")
+    root_lateral_fallback: bool = field(bool, doc="when every child of the measured car that keeps the road fails "
+                                                  "the lateral prune (costs.prune_lateral: heading for an edge faster "
+                                                  "than it can turn away at constant speed), search from those "
+                                                  "children without that prune; every deeper primitive keeps it "
+                                                  "(false = the cycle fails)")
     local_sagitta: bool = field(bool, doc="tracked plans: the sagitta in a child's road clearance is taken against "
                                           "the tightest inside edge within a primitive's reach of its node (true, "
                                           "as for perfect actuation) or the whole road's tightest (false; measured "

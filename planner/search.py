@@ -1078,9 +1078,8 @@ class Planner:
         root = nodes.depth[nid] == 0
         measured = root and self.tracking_margin_m > 0.0     # the root of a tracked plan: the measured car
 
-        def children_of(**rule):
-            return self._children(nodes.pose[nid], nodes.start[nid], prune_env, self.active_costs.prune_lateral,
-                                  prune_gates=True, **rule)
+        def children_of(lateral: bool = self.active_costs.prune_lateral, **rule):
+            return self._children(nodes.pose[nid], nodes.start[nid], prune_env, lateral, prune_gates=True, **rule)
 
         n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m,
                                         ramp_m=self.tracking_margin_m if measured else None)
@@ -1097,6 +1096,16 @@ class Planner:
             # it instead, on the road over the first half of the primitive and
             # with the search margin over the second.
             n_tried, children = children_of(ramp_m=0.0, local_sagitta=True)
+        if children is None and measured and cl.root_lateral_fallback and self.active_costs.prune_lateral:
+            # Every child that keeps the road heads for an edge faster than it
+            # could turn away at constant speed (the lateral prune, which does
+            # not count braking). The measured car is where it is: let its
+            # children brake and turn; their own children are pruned again.
+            n_tried, children = children_of(lateral=False, extra_m=0.0, ramp_m=self.tracking_margin_m)
+            if children is None and cl.root_margin_fallback:
+                n_tried, children = children_of(lateral=False)
+            if children is not None:
+                log.debug("root: every child fails the lateral prune; %d kept without it", len(children))
         run.evaluated += n_tried
         if children is None:
             return

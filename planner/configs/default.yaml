@@ -132,6 +132,7 @@ road:                          # the road as the search sees it
 closed_loop:                   # planning for a tracked plant (--plant other than ideal); unused with perfect actuation
   extra_margin_m: 0.25         # [m] extra clearance after a plan's first primitive: room for the tracking error
   root_margin_fallback: true  # tracked plans: no child of the measured car keeps the extra margin -> search from those that keep road.road_margin_m (false = a failed cycle)
+  root_lateral_fallback: true  # tracked plans: every child of the measured car that keeps the road fails the lateral prune -> search from them without it at the root (false = a failed cycle)
   root_local_sagitta: false  # tracked plans: true = still no child of the measured car -> check its children against the bends near it (the local sagitta), on the road over the first half, road.road_margin_m over the second (false = a failed cycle; measured 2026-12-24: 1 failed cycle in 18 drives from s = 0 against 5, but BrandsHatch left the road once)
   local_sagitta: false         # tracked plans: sagitta against the road's tightest inside edge (true = the one near each node, as without a plant)
   steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit

@@ -515,3 +515,45 @@ def test_a_measured_car_near_an_edge_is_checked_against_the_bends_near_it(setup,
     end = p.states[m_per]
     corners_d = road.to_frenet(end[S.X], end[S.Y])[1] + 0.5 * veh.width_m
     assert corners_d < half - cfg.road.road_margin_m
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_a_measured_car_whose_children_all_fail_the_lateral_prune_may_brake_out(setup, shared_dir, fallback):
+    """A real failure's state: a tracked car on Oschersleben (D 10 % up,
+    planned on that surface) at s = 373 m, after a drift, 2.2 m left of the
+    centreline at 17.4 m/s, braking and turning out of it. All 39 children
+    that keep the road fail the lateral prune (at constant speed they could
+    not turn away from the edge in time), so the cycle had no plan and the
+    drive ended ``no_plan``. With ``closed_loop.root_lateral_fallback`` the
+    root's children skip that prune and brake: the plan spans the whole
+    horizon on the road, its first node is one the prune would have
+    dropped, and every deeper node passes it."""
+    from planner.drive import plant_limited_config
+    from planner.friction import scaled_surface
+    from planner.plant import load_plant
+    from planner.state import State
+    from esm.manifold import load_or_build
+
+    veh, gravel, _, cfg = setup
+    surface = scaled_surface(gravel, 1.1)
+    road = load_road(str(shared_dir / "data" / "tracks" / "Oschersleben.csv"))
+    tracked = plant_limited_config(cfg, load_plant("lagged").on_nominal(veh, gravel))
+    planner = Planner(load_or_build(veh, surface), road, veh, surface,
+                      tracked.replace(closed_loop={"root_lateral_fallback": fallback}), tracked=True)
+    x, y, psi, v, beta, r, delta, lam, s_unwrapped = (-353.618586, 100.512703, -3.286514, 17.4387477, 0.153363238,
+                                                     -0.919844371, 0.00627981851, -0.499888993, 4062.97534)
+    state = State.from_arrays(np.array([x, y, psi, v, beta, r]), np.array([delta, lam]))
+    s_ref = s_unwrapped - road.length_m
+    p = planner.plan(state, 0.0, s_ref)
+    if not fallback:
+        assert not p.feasible
+        return
+    assert p.feasible and p.tail_safe and p.depth == cfg.timing.horizon_primitives
+    S = StateIndex
+    assert np.all(road.footprint_on_road(p.states[:, S.X], p.states[:, S.Y], p.states[:, S.PSI], veh.length_m,
+                                         veh.width_m))
+    nodes = p.node_states
+    s_n, d_n = road.to_frenet(nodes[:, S.X], nodes[:, S.Y])
+    viable = planner.laterally_viable(road.unwrap_progress(s_n, s_ref), d_n, nodes[:, S.PSI] + nodes[:, S.BETA],
+                                      nodes[:, S.V])
+    assert not viable[1] and np.all(viable[2:])
