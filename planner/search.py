@@ -1078,34 +1078,42 @@ class Planner:
         root = nodes.depth[nid] == 0
         measured = root and self.tracking_margin_m > 0.0     # the root of a tracked plan: the measured car
 
-        def children_of(lateral: bool = self.active_costs.prune_lateral, **rule):
+        lateral = self.active_costs.prune_lateral
+
+        def children_of(lateral: bool = lateral, **rule):
             return self._children(nodes.pose[nid], nodes.start[nid], prune_env, lateral, prune_gates=True, **rule)
 
-        n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m,
-                                        ramp_m=self.tracking_margin_m if measured else None)
         cl = self.config.closed_loop
-        if children is None and measured and cl.root_margin_fallback:
-            # No child of the measured car keeps the extra clearance over the
-            # second half of its primitive: take those that keep the search
+
+        def measured_children(lateral: bool):
+            # The measured car's children keep the extra clearance over the
+            # second half of their primitive; if none does (and with
+            # closed_loop.root_margin_fallback), those that keep the search
             # margin alone (the plan is still realised and checked on the road).
-            n_tried, children = children_of()
-        if children is None and measured and cl.root_local_sagitta and not self.local_sagitta:
-            # Still none: the road-wide sagitta (the tightest inside edge of
-            # the whole road) may be what no child of a measured car near an
-            # edge can keep. Check the root's children against the bends near
-            # it instead, on the road over the first half of the primitive and
-            # with the search margin over the second.
-            n_tried, children = children_of(ramp_m=0.0, local_sagitta=True)
-        if children is None and measured and cl.root_lateral_fallback and self.active_costs.prune_lateral:
-            # Every child that keeps the road heads for an edge faster than it
-            # could turn away at constant speed (the lateral prune, which does
-            # not count braking). The measured car is where it is: let its
-            # children brake and turn; their own children are pruned again.
-            n_tried, children = children_of(lateral=False, extra_m=0.0, ramp_m=self.tracking_margin_m)
-            if children is None and cl.root_margin_fallback:
-                n_tried, children = children_of(lateral=False)
-            if children is not None:
-                log.debug("root: every child fails the lateral prune; %d kept without it", len(children))
+            n, ch = children_of(lateral, extra_m=0.0, ramp_m=self.tracking_margin_m)
+            if ch is None and cl.root_margin_fallback:
+                n, ch = children_of(lateral)
+            return n, ch
+
+        if not measured:
+            n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m)
+        else:
+            n_tried, children = measured_children(lateral)
+            if children is None and cl.root_local_sagitta and not self.local_sagitta:
+                # Still none: the road-wide sagitta (the tightest inside edge of
+                # the whole road) may be what no child of a measured car near an
+                # edge can keep. Check the root's children against the bends near
+                # it instead, on the road over the first half of the primitive and
+                # with the search margin over the second.
+                n_tried, children = children_of(ramp_m=0.0, local_sagitta=True)
+            if children is None and lateral and cl.root_lateral_fallback:
+                # Every child that keeps the road heads for an edge faster than
+                # it could turn away at constant speed (the lateral prune, which
+                # does not count braking). The measured car is where it is: let
+                # its children brake and turn; their own children are pruned again.
+                n_tried, children = measured_children(False)
+                if children is not None:
+                    log.debug("root: every child fails the lateral prune; %d kept without it", len(children))
         run.evaluated += n_tried
         if children is None:
             return

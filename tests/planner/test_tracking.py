@@ -14,6 +14,7 @@ from esm.params import load_surface, load_vehicle
 from esm.simulate import simulate
 from planner.config import load_planner_config
 from planner.drive import plant_limited_config, start_state
+from planner.errors import PlannerError
 from planner.plant import NoiseSigma, load_plant
 from planner.road import load_road
 from planner.road.footprint import edge_distance, footprint_corners_frenet
@@ -432,8 +433,6 @@ def test_the_yaw_inertia_stressed_cars_hold_a_steady_drift_and_part_in_a_transie
     real = ex.realise(DT * np.arange(n), bad, inputs)
     _, _, light, heavy = real.stressed
     assert np.max(np.hypot(light[:, S.X] - heavy[:, S.X], light[:, S.Y] - heavy[:, S.Y])) > 1e-3
-    from planner.errors import PlannerError
-
     with pytest.raises(PlannerError, match="stress_inertia_share"):
         TrackingExecutor(plant, load_vehicle(), load_surface(), DT, states[0], inputs[0], stress_inertia_share=1.0)
 
