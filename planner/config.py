@@ -211,6 +211,12 @@ class PrimitivesConfig:
         float, "rad", low=0.0, high=1.57,
         doc="transient children whose |side-slip| exceeds this at any output sample are dropped (0 = no bound: "
             "only the end's, transient_beta_max_rad)")
+    side_speed_max_mps: float = field(
+        float, "m/s", low=0.0, high=100.0,
+        doc="the search drops children (of every family) whose sideways speed v |sin(beta)| (the body-frame "
+            "lateral velocity) exceeds this at any output sample, except at a tracked plan's root, where the "
+            "measured car may be past it already: if none of its children is within it, none is held to it "
+            "(0 = no bound)")
     transient_speed_margin_mps: float = field(
         float, "m/s", low=0.0, high=5.0,
         doc="transient children may go this far above the car's top speed v_max_mps (0: never above it); "
@@ -395,6 +401,10 @@ class ClosedLoopConfig:
         doc="tracked plans: transient children whose |side-slip| exceeds this at any output sample are dropped "
             "(replaces primitives.transient_beta_peak_max_rad where that is 0 or higher; 0 = leave it): below "
             "beta_max_rad by the controller's overshoot, so that a plan's realisation keeps within beta_max_rad")
+    side_speed_max_mps: float = field(
+        float, "m/s", low=0.0, high=100.0,
+        doc="tracked plans use primitives.side_speed_max_mps = this where that is 0 or higher (0 = leave it): "
+            "a deep drift at high speed is the one a controller loses on a mismatched car")
     beta_max_rad: float = field(float, "rad", positive=True, high=1.57,
                                 doc="a plan whose realisation (the nominal car driven along it by the controller) "
                                     "reaches a larger |side-slip| anywhere is not committed")

@@ -1211,6 +1211,9 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
     peak = prim.transient_beta_peak_max_rad
     if cl.transient_beta_peak_max_rad > 0.0 and (peak == 0.0 or cl.transient_beta_peak_max_rad < peak):
         changes["transient_beta_peak_max_rad"] = cl.transient_beta_peak_max_rad
+    side = prim.side_speed_max_mps
+    if cl.side_speed_max_mps > 0.0 and (side == 0.0 or cl.side_speed_max_mps < side):
+        changes["side_speed_max_mps"] = cl.side_speed_max_mps
     if cl.speed_margin_mps > prim.transient_speed_margin_mps:
         changes["transient_speed_margin_mps"] = cl.speed_margin_mps
     if cl.straight_slip_ramp and not prim.straight_slip_ramp:

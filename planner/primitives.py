@@ -104,6 +104,10 @@ class PrimitiveBatch:
             sub-steps (corner by corner within each sub-step, as
             :func:`planner.road.footprint.footprint_corners_xy`); placing the
             batch at a node's pose is then a rotation and a shift of these.
+        side_speed_max_mps: (C,) largest sideways speed ``v |sin(beta)|``
+            (the body-frame lateral velocity) over every output sample [m/s],
+            which the search bounds with ``primitives.side_speed_max_mps``
+            (NaN when that is 0: not computed).
     """
 
     family: np.ndarray
@@ -122,6 +126,7 @@ class PrimitiveBatch:
     chord_m: np.ndarray
     corner_x_m: np.ndarray
     corner_y_m: np.ndarray
+    side_speed_max_mps: np.ndarray
 
     def __len__(self) -> int:
         return len(self.family)
@@ -590,7 +595,9 @@ class PrimitiveLibrary:
                         v_mps=snap(tr.v_end_mps, p.lattice_v_mps), beta_rad=snap(tr.beta_end_rad, p.lattice_beta_rad),
                         r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
                         xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m,
-                        corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m)
+                        corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m,
+                        side_speed_max_mps=(tr.side_speed_max_mps if p.side_speed_max_mps > 0.0
+                                            else np.full(len(tr.stray_m), np.nan)))
             parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
         else:
             parts = {name: a.copy() for name, a in parts.items()}
@@ -634,8 +641,16 @@ class PrimitiveLibrary:
         # End states of the ramp families lie on the lattices already.
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
                      lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord,
-                     corner_x_m=cx, corner_y_m=cy)
+                     corner_x_m=cx, corner_y_m=cy, side_speed_max_mps=self._side_speed_peaks(V, B))
         return parts
+
+    def _side_speed_peaks(self, V: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Largest ``v |sin(beta)|`` of each row of the samples ``V``, ``B``
+        (C, M+1) [m/s]; NaN when the bound is off
+        (``primitives.side_speed_max_mps`` 0), which saves the sines."""
+        if self.config.primitives.side_speed_max_mps <= 0.0:
+            return np.full(V.shape[0], np.nan)
+        return np.abs(V * np.sin(B)).max(axis=1)
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1, straight: np.ndarray | None = None):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the

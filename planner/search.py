@@ -645,7 +645,8 @@ class Planner:
     def _children(self, pose: tuple[float, float, float, float], key: StartKey,
                   prune_env: EnvelopeBound | None, prune_lateral: bool,
                   extra_m: float = 0.0, ramp_m: float | None = None,
-                  prune_gates: bool = False, local_sagitta: bool | None = None) -> tuple[int, Children | None]:
+                  prune_gates: bool = False, local_sagitta: bool | None = None,
+                  side_bound: bool = True) -> tuple[int, Children | None]:
         """The children of start ``key`` placed at ``pose``: the road check
         (footprint within the search margin at every check sub-step), then the
         prunes of the children that are as good as off the road: heading for
@@ -664,7 +665,9 @@ class Planner:
         put nearer an edge than any margin; over its second half they keep
         the search margin plus ``ramp_m``, so that the primitive's end, the
         next plan's root, leaves room for the tracking error again.
-        ``local_sagitta``: see :meth:`required_clearance_m`."""
+        ``local_sagitta``: see :meth:`required_clearance_m`. ``side_bound``:
+        drop the children whose sideways speed passes
+        ``primitives.side_speed_max_mps`` (where that is above 0)."""
         batch = self.library.batch(key)
         n_tried = len(batch)
         if n_tried == 0:
@@ -680,6 +683,9 @@ class Planner:
             rows = np.flatnonzero((e_min >= need - self.config.road.road_margin_m) & (e_late >= need + ramp_m))
         else:
             rows = np.flatnonzero(e_min >= need + extra_m)
+        side_max = self.config.primitives.side_speed_max_mps
+        if side_bound and side_max > 0.0 and len(rows):
+            rows = rows[batch.side_speed_max_mps[rows] <= side_max]
         if len(rows) and self.obstacle_check is not None:
             rows = rows[self.obstacle_check.clear(batch, rows, x0, y0, psi0, extra_m)]
         if len(rows) == 0:
@@ -1080,40 +1086,53 @@ class Planner:
 
         lateral = self.active_costs.prune_lateral
 
-        def children_of(lateral: bool = lateral, **rule):
-            return self._children(nodes.pose[nid], nodes.start[nid], prune_env, lateral, prune_gates=True, **rule)
+        def children_of(lateral: bool = lateral, side: bool = True, **rule):
+            return self._children(nodes.pose[nid], nodes.start[nid], prune_env, lateral, prune_gates=True,
+                                  side_bound=side, **rule)
 
         cl = self.config.closed_loop
 
-        def measured_children(lateral: bool):
+        def measured_children(lateral: bool, side: bool):
             # The measured car's children keep the extra clearance over the
             # second half of their primitive; if none does (and with
             # closed_loop.root_margin_fallback), those that keep the search
             # margin alone (the plan is still realised and checked on the road).
-            n, ch = children_of(lateral, extra_m=0.0, ramp_m=self.tracking_margin_m)
+            n, ch = children_of(lateral, side, extra_m=0.0, ramp_m=self.tracking_margin_m)
             if ch is None and cl.root_margin_fallback:
-                n, ch = children_of(lateral)
+                n, ch = children_of(lateral, side)
             return n, ch
 
-        if not measured:
-            n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m)
-        else:
-            n_tried, children = measured_children(lateral)
-            if children is None and cl.root_local_sagitta and not self.local_sagitta:
+        def measured_ladder(side: bool):
+            n, ch = measured_children(lateral, side)
+            if ch is None and cl.root_local_sagitta and not self.local_sagitta:
                 # Still none: the road-wide sagitta (the tightest inside edge of
                 # the whole road) may be what no child of a measured car near an
                 # edge can keep. Check the root's children against the bends near
                 # it instead, on the road over the first half of the primitive and
                 # with the search margin over the second.
-                n_tried, children = children_of(ramp_m=0.0, local_sagitta=True)
-            if children is None and lateral and cl.root_lateral_fallback:
+                n, ch = children_of(side=side, ramp_m=0.0, local_sagitta=True)
+            if ch is None and lateral and cl.root_lateral_fallback:
                 # Every child that keeps the road heads for an edge faster than
                 # it could turn away at constant speed (the lateral prune, which
                 # does not count braking). The measured car is where it is: let
                 # its children brake and turn; their own children are pruned again.
-                n_tried, children = measured_children(False)
+                n, ch = measured_children(False, side)
+                if ch is not None:
+                    log.debug("root: every child fails the lateral prune; %d kept without it", len(ch))
+            return n, ch
+
+        if not measured:
+            n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m)
+        else:
+            n_tried, children = measured_ladder(True)
+            if children is None and self.config.primitives.side_speed_max_mps > 0.0:
+                # The measured car may be sliding past the sideways-speed bound
+                # already (or be bound to: a car rotating fast at speed): it is
+                # where it is, so its own children are not held to the bound;
+                # theirs are again.
+                n_tried, children = measured_ladder(False)
                 if children is not None:
-                    log.debug("root: every child fails the lateral prune; %d kept without it", len(children))
+                    log.debug("root: no child within the sideways-speed bound; %d kept without it", len(children))
         run.evaluated += n_tried
         if children is None:
             return

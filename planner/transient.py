@@ -84,6 +84,8 @@ class TransientSummaries:
         corner_x_m, corner_y_m: (C, 4K) the footprint's corners at the
             check sub-steps (as :class:`planner.primitives.PrimitiveBatch`).
         beta_absmax_rad: (C,) largest |side-slip| over every output sample [rad].
+        side_speed_max_mps: (C,) largest sideways speed ``v |sin(beta)|``
+            (the body-frame lateral velocity) over every output sample [m/s].
     """
 
     xc_m: np.ndarray
@@ -101,6 +103,7 @@ class TransientSummaries:
     corner_x_m: np.ndarray
     corner_y_m: np.ndarray
     beta_absmax_rad: np.ndarray
+    side_speed_max_mps: np.ndarray
 
 
 class PendingSummaries:
@@ -329,7 +332,10 @@ class TransientModel:
         beta_peak = ca.fabs(cols[0][S.BETA])
         for c in cols[1:]:
             beta_peak = ca.fmax(beta_peak, ca.fabs(c[S.BETA]))
-        out.append(beta_peak)
+        side_peak = ca.fabs(cols[0][S.V] * ca.sin(cols[0][S.BETA]))
+        for c in cols[1:]:
+            side_peak = ca.fmax(side_peak, ca.fabs(c[S.V] * ca.sin(c[S.BETA])))
+        out += [beta_peak, side_peak]
         post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
         # The rollout: the steps in a row, from the start.
         z = ca.MX.sym("z", len(_ROLLOUT_INPUTS))
@@ -396,7 +402,7 @@ class TransientModel:
         returns at once; otherwise it is computed here."""
         dT, lT = self.reachable_targets(delta0_rad, lam0, delta_target_rad, lam_target)
         C, K = len(dT), self.steps // self.check_stride
-        n_out = 3 * K + 7 + 8 * K + 1
+        n_out = 3 * K + 7 + 8 * K + 2
 
         def build(out: np.ndarray) -> TransientSummaries:          # out: (C, n_out), one child per row
             return TransientSummaries(
@@ -405,7 +411,7 @@ class TransientModel:
                 v_min_mps=out[:, 3 * K + 3], v_max_mps=out[:, 3 * K + 4], stray_m=out[:, 3 * K + 5],
                 chord_m=out[:, 3 * K + 6], delta_end_rad=dT, lam_end=lT,
                 corner_x_m=out[:, 3 * K + 7:7 * K + 7], corner_y_m=out[:, 7 * K + 7:11 * K + 7],
-                beta_absmax_rad=out[:, 11 * K + 7])
+                beta_absmax_rad=out[:, 11 * K + 7], side_speed_max_mps=out[:, 11 * K + 8])
 
         if C == 0:
             return PendingSummaries(build, np.zeros((0, n_out)))

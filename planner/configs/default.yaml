@@ -71,6 +71,7 @@ primitives:                    # motion primitive families and their drivability
   lam_rate_max_ps: 5.0         # [1/s] rear-slip rate limit
   transient_beta_max_rad: 1.3  # [rad] children ending beyond this |beta| are dropped
   transient_beta_peak_max_rad: 0.0  # [rad] children beyond this |beta| at any sample are dropped (0 = no bound but the end's)
+  side_speed_max_mps: 0.0  # [m/s] the search drops children beyond this sideways speed v|sin(beta)| at any sample (0 = no bound; a tracked root's children are held to it only if some keep it)
   transient_speed_margin_mps: 0.0  # [m/s] transient children may go this far above the car's top speed (0: never above it)
   transient_rk4_step_s: 0.04   # [s] RK4 step of the rollouts (output samples between nodes: cubic Hermite)
 
@@ -138,6 +139,7 @@ closed_loop:                   # planning for a tracked plant (--plant other tha
   steer_rate_share: 0.8        # [-] the primitives' steering rate stays within this share of the plant's limit
   transient_beta_max_rad: 1.0  # [rad] transient children ending beyond this |beta| are dropped (1.3 without a plant)
   transient_beta_peak_max_rad: 1.2  # [rad] tracked plans: transient children beyond this |beta| at any sample are dropped (the realisation bound beta_max_rad less the controller's overshoot)
+  side_speed_max_mps: 20.0  # [m/s] tracked plans: primitives.side_speed_max_mps = this where lower (0 = leave it); a fast deep flick is what a mismatched car does not follow
   speed_margin_mps: 0.5         # [m/s] tracked plans: transients may go this far above the top speed (the measured car can be a little faster than its plan)
   beta_max_rad: 1.3            # [rad] a plan whose realisation (as the controller would drive it) goes beyond is not committed
   straight_slip_ramp: true     # tracked plans: the straight family's speed follows its rear-slip ramp (primitives.straight_slip_ramp)

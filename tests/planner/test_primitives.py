@@ -234,3 +234,29 @@ def test_a_tracked_car_drops_transients_drifting_past_the_peak_bound(manifold, l
     assert any(p > peak for p in unbounded.values()), "the start should have children past the bound"
     assert bounded and set(bounded) == {u for u, p in unbounded.items() if p <= peak}
     assert max(bounded.values()) <= peak
+
+
+@pytest.mark.parametrize("key", [StartKey(8.0, -0.5, 0.5, 0.05, 0.5), StartKey(6.0, 0.0, 0.0, 0.0, 0.0)])
+def test_every_child_carries_its_peak_sideways_speed(manifold, lib, tracked_lib, key):
+    """With a sideways-speed bound (a tracked car's library has
+    ``closed_loop.side_speed_max_mps`` = 20 m/s) each child's
+    ``side_speed_max_mps`` is the largest ``v |sin(beta)|`` over its samples
+    at every integration step (the search bounds it), in every family: here
+    the ideal car's library with the bound, in a left-hand drift at 8 m/s
+    (ESM moves and transients) and straight driving at 6 m/s (straight
+    ramps, the linear bicycle's children and transients). Without a bound
+    (the ideal car's default) the library skips the sines (NaN)."""
+    assert tracked_lib.config.primitives.side_speed_max_mps == 20.0
+    assert lib.config.primitives.side_speed_max_mps == 0.0 and np.isnan(lib.batch(key).side_speed_max_mps).all()
+    lib = PrimitiveLibrary(manifold, load_vehicle(), load_surface(),
+                           load_planner_config().replace(primitives={"side_speed_max_mps": 20.0}))
+    b = lib.batch(key)
+    peaks = np.array([np.max(np.abs(fs.v_mps * np.sin(fs.beta_rad)))
+                      for fs in (lib.fine(key, i) for i in range(len(b)))])
+    np.testing.assert_allclose(b.side_speed_max_mps, peaks, rtol=0.0, atol=1e-9)
+    assert np.all(b.side_speed_max_mps >= abs(key.v_mps * np.sin(key.beta_rad)) - 1e-12)   # the start is a sample
+    families = set(b.family.tolist())
+    assert families >= ({Family.ESM, Family.TRANSIENT} if key.beta_rad else
+                        {Family.STRAIGHT, Family.BICYCLE, Family.TRANSIENT})
+    if not key.beta_rad:                        # straight ahead, the straight family never slides
+        assert np.all(b.side_speed_max_mps[b.family == Family.STRAIGHT] == 0.0)

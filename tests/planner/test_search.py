@@ -557,3 +557,39 @@ def test_a_measured_car_whose_children_all_fail_the_lateral_prune_may_brake_out(
     viable = planner.laterally_viable(road.unwrap_progress(s_n, s_ref), d_n, nodes[:, S.PSI] + nodes[:, S.BETA],
                                       nodes[:, S.V])
     assert not viable[1] and np.all(viable[2:])
+
+
+def test_a_measured_car_past_the_sideways_speed_bound_still_has_a_plan(setup, shared_dir):
+    """A real failure's state: a tracked car on Oschersleben (mass 10 % up,
+    planned on the nominal car) at s = 3597 m, 0.9 s into a flick entered at
+    30 m/s on full right lock: 29.1 m/s at beta 0.78 rad (20.5 m/s
+    sideways), yawing at -1.57 rad/s. With ``primitives.side_speed_max_mps``
+    = 17 m/s every one of its children goes sideways faster than that (the
+    car itself does), so the bound holds at the root only if some child
+    keeps it: the plan's first primitive passes the bound (the measured car
+    is where it is) and every later sample keeps it."""
+    from planner.drive import plant_limited_config
+    from planner.plant import load_plant
+    from planner.state import State
+    from esm.manifold import load_or_build
+
+    veh, gravel, _, cfg = setup
+    road = load_road(str(shared_dir / "data" / "tracks" / "Oschersleben.csv"))
+    tracked = plant_limited_config(cfg.replace(closed_loop={"side_speed_max_mps": 17.0}),
+                                   load_plant("lagged").on_nominal(veh, gravel))
+    assert tracked.primitives.side_speed_max_mps == 17.0
+    planner = Planner(load_or_build(veh, gravel), road, veh, gravel, tracked, tracked=True)
+    x, y, psi, v, beta, r, delta, lam, s_ref = (93.577399, -29.6357414, -4.31521115, 29.0869446, 0.784774945,
+                                                -1.57361524, -0.599775672, -0.0752526343, 3597.00554)
+    from planner.primitives import StartKey
+    assert planner.library.batch(StartKey(v, beta, r, delta, lam)).side_speed_max_mps.min() > 17.0
+    state = State.from_arrays(np.array([x, y, psi, v, beta, r]), np.array([delta, lam]))
+    p = planner.plan(state, 0.0, s_ref)
+    assert p.feasible and p.depth >= 2
+    S = StateIndex
+    assert np.all(road.footprint_on_road(p.states[:, S.X], p.states[:, S.Y], p.states[:, S.PSI], veh.length_m,
+                                         veh.width_m))
+    side = p.states[:, S.V] * np.abs(np.sin(p.states[:, S.BETA]))
+    M = cfg.timing.steps_per_primitive
+    assert side[:M + 1].max() > 17.0
+    assert np.all(side[M + 1:] <= 17.0 + 1e-9)
