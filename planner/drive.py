@@ -1208,12 +1208,12 @@ def plant_limited_config(config: PlannerConfig, plant: Plant) -> PlannerConfig:
         changes["delta_rate_max_radps"] = float(limit)
     if cl.transient_beta_max_rad < prim.transient_beta_max_rad:
         changes["transient_beta_max_rad"] = cl.transient_beta_max_rad
-    peak = prim.transient_beta_peak_max_rad
-    if cl.transient_beta_peak_max_rad > 0.0 and (peak == 0.0 or cl.transient_beta_peak_max_rad < peak):
-        changes["transient_beta_peak_max_rad"] = cl.transient_beta_peak_max_rad
-    side = prim.side_speed_max_mps
-    if cl.side_speed_max_mps > 0.0 and (side == 0.0 or cl.side_speed_max_mps < side):
-        changes["side_speed_max_mps"] = cl.side_speed_max_mps
+    for key in ("transient_beta_peak_max_rad", "side_speed_max_mps"):
+        # Bounds where 0 means off: the tracked value (if on) replaces an
+        # off or looser one.
+        tracked, own = getattr(cl, key), getattr(prim, key)
+        if tracked > 0.0 and (own == 0.0 or tracked < own):
+            changes[key] = tracked
     if cl.speed_margin_mps > prim.transient_speed_margin_mps:
         changes["transient_speed_margin_mps"] = cl.speed_margin_mps
     if cl.straight_slip_ramp and not prim.straight_slip_ramp:

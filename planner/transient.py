@@ -329,11 +329,9 @@ class TransientModel:
         veh = self.vehicle
         stray, chord = stray_and_chord(cols, self.check_stride, veh.length_m, veh.width_m)
         out += [v_lo, v_hi, stray, chord] + check_corners(cols, self.check_stride, veh.length_m, veh.width_m)
-        beta_peak = ca.fabs(cols[0][S.BETA])
+        beta_peak, side_peak = ca.fabs(cols[0][S.BETA]), ca.fabs(cols[0][S.V] * ca.sin(cols[0][S.BETA]))
         for c in cols[1:]:
             beta_peak = ca.fmax(beta_peak, ca.fabs(c[S.BETA]))
-        side_peak = ca.fabs(cols[0][S.V] * ca.sin(cols[0][S.BETA]))
-        for c in cols[1:]:
             side_peak = ca.fmax(side_peak, ca.fabs(c[S.V] * ca.sin(c[S.BETA])))
         out += [beta_peak, side_peak]
         post = ca.Function("transient_post", [X], [ca.cse(ca.vertcat(*out))])
