@@ -42,6 +42,7 @@ and it tells the executor to track, realise and predict on that surface too.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -114,6 +115,7 @@ def scaled_surface(surface: Surface, scale: float) -> Surface:
     return dataclasses.replace(surface, D=surface.D * scale, name=f"{surface.name}_D{scale:.2f}")
 
 
+@functools.lru_cache(maxsize=8)
 def _window_function(vehicle: Vehicle, surface: Surface, step_s: float, steps: int, substeps: int) -> ca.Function:
     """``(y0 (2), A (3 x (steps + 1)), c) -> (Y (2 x steps), J (2 steps x 2))``:
     the speed and side-slip (:data:`FIT_STATES`) over ``steps`` control
@@ -121,7 +123,8 @@ def _window_function(vehicle: Vehicle, surface: Surface, step_s: float, steps: i
     (``A``'s rows: steering, rear slip, yaw rate, at the samples, linear in
     between) and D scaled by ``c`` (RK4, ``substeps`` steps per control
     step); and the Jacobian of ``Y`` (stacked column by column) with respect
-    to ``y0``. Their derivatives do not depend on the position and heading."""
+    to ``y0``. Their derivatives do not depend on the position and heading.
+    Built once per car, surface and numbers in a process (:mod:`esm.common.memo`)."""
     c = ca.SX.sym("c")
     y0 = ca.SX.sym("y0", len(FIT_STATES))
     A = ca.SX.sym("A", N_INPUTS + 1, steps + 1)

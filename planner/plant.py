@@ -27,6 +27,7 @@ integrated one control step at a time) and its controller
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections import deque
 from pathlib import Path
@@ -288,13 +289,15 @@ def through_dead_time(buffer: deque, command: np.ndarray) -> np.ndarray:
     return buffer.popleft()
 
 
+@functools.lru_cache(maxsize=16)
 def plant_step_function(vehicle: Vehicle, surface: Surface, step_s: float,
                         substeps: int = PLANT_SUBSTEPS) -> ca.Function:
     """CasADi function ``(x0 (6), U (2 x (2 substeps + 1))) -> x1 (6)``: the
     full model over one step of ``step_s`` [s], ``substeps`` RK4 steps of
     :func:`esm.simulate.rk4_step`. ``U`` holds the applied inputs at every
     half sub-step (its columns at ``0, h/2, h, ..., substeps h``), the RK4
-    stages' inputs."""
+    stages' inputs. Built once per car, surface, step and substeps in a
+    process (a CasADi function never changes; :mod:`esm.common.memo` says why)."""
     h = step_s / substeps
     x0 = ca.SX.sym("x0", N_STATES)
     U = ca.SX.sym("U", N_INPUTS, 2 * substeps + 1)

@@ -8,7 +8,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 from esm.model import StateIndex  # noqa: E402
@@ -113,22 +112,33 @@ def plot_tree(result: DriveResult, road: Road, path: Path, car=(4.5, 2.0)) -> in
 
 
 def animate(result: DriveResult, road: Road, path: Path, max_frames: int = 150, car=(4.5, 2.0)) -> None:
-    """GIF of the drive with each cycle's planned horizon (pillow, small)."""
+    """GIF of the drive with each cycle's planned horizon (Pillow, small).
+
+    The road and the axes are drawn once; each frame then draws only what
+    moves (the driven path, the planned horizon, the car and the title) over
+    that background, so a frame costs a few milliseconds instead of a redraw
+    of the whole figure."""
+    from PIL import Image
+
     tr = result.trajectory
     plans = [p for p in result.plans if p.feasible]
     n = len(tr)
     frames = np.unique(np.linspace(0, n - 1, min(max_frames, n)).astype(int))
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = plt.subplots(figsize=(6, 5), dpi=60)
     _road(ax, road)
     ax.set_aspect("equal")
-    line, = ax.plot([], [], color="tab:orange", lw=1.5)
-    horizon, = ax.plot([], [], color="tab:blue", lw=1.0, ls="--")
-    body, = ax.plot([], [], color="tab:red", lw=1.0)
+    line, = ax.plot([], [], color="tab:orange", lw=1.5, animated=True)
+    horizon, = ax.plot([], [], color="tab:blue", lw=1.0, ls="--", animated=True)
+    body, = ax.plot([], [], color="tab:red", lw=1.0, animated=True)
+    title = ax.set_title(" ")
+    title.set_animated(True)
     starts = np.array([p.t_s[0] for p in plans]) if plans else np.zeros(0)
     a = 0.5 * car[0] * np.array([1, 1, -1, -1, 1]); b = 0.5 * car[1] * np.array([1, -1, -1, 1, 1])
-
-    def update(k):
-        i = frames[k]
+    canvas = fig.canvas
+    canvas.draw()                                  # the background: road, axes, ticks
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for i in frames:
         line.set_data(tr.x_m[: i + 1], tr.y_m[: i + 1])
         c, s = np.cos(tr.psi_rad[i]), np.sin(tr.psi_rad[i])
         body.set_data(tr.x_m[i] + a * c - b * s, tr.y_m[i] + a * s + b * c)
@@ -136,12 +146,14 @@ def animate(result: DriveResult, road: Road, path: Path, max_frames: int = 150, 
             j = int(np.searchsorted(starts, tr.t_s[i], side="right")) - 1
             if j >= 0:
                 horizon.set_data(plans[j].state(StateIndex.X), plans[j].state(StateIndex.Y))
-        ax.set_title(f"t = {tr.t_s[i]:.1f} s, v = {tr.v_mps[i]:.1f} m/s, beta = {tr.beta_rad[i]:+.2f} rad")
-        return line, horizon, body
-
-    anim = FuncAnimation(fig, update, frames=len(frames), blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=10), dpi=60)
+        title.set_text(f"t = {tr.t_s[i]:.1f} s, v = {tr.v_mps[i]:.1f} m/s, beta = {tr.beta_rad[i]:+.2f} rad")
+        canvas.restore_region(background)
+        for artist in (line, horizon, body, title):
+            fig.draw_artist(artist)
+        w, h = canvas.get_width_height()
+        images.append(Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1))
     plt.close(fig)
+    images[0].save(str(path), save_all=True, append_images=images[1:], duration=100, loop=0)
 
 
 def save_all(result: DriveResult, road: Road, out: Path, car=(4.5, 2.0)) -> list[Path]:

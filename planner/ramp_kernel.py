@@ -35,9 +35,13 @@ import casadi as ca
 import numpy as np
 
 from esm.common.compiled import CompiledFunction, compiled_function
+from esm.common.memo import BuiltFunctions
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
 from planner.transient import check_corners, stray_and_chord
+
+#: The gap and pose functions built in this process, by car, surface, step, stride and grid.
+_BUILT = BuiltFunctions(maxsize=8)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,8 +101,10 @@ class RampKernel:
         self.vehicle, self.surface = vehicle, surface
         self.dt_s, self.steps, self.check_stride = float(dt_s), int(steps), int(check_stride)
         self.K = self.steps // self.check_stride
-        self._gap_fn = self._gap_function(np.asarray(input_grid[0], float), np.asarray(input_grid[1], float))
-        self._pose_fn = self._pose_function()
+        du, dl = np.asarray(input_grid[0], float), np.asarray(input_grid[1], float)
+        # Built once per car, surface, step, stride and grid in a process (esm.common.memo).
+        key = (vehicle, surface, self.dt_s, self.steps, self.check_stride, tuple(du.tolist()), tuple(dl.tolist()))
+        self._gap_fn, self._pose_fn = _BUILT.get(key, lambda: (self._gap_function(du, dl), self._pose_function()))
         self.compiled: tuple[CompiledFunction, CompiledFunction] | None = None
         if compiled:
             self.compiled = (compiled_function(self._gap_fn, cache_dir=cache_dir),

@@ -73,6 +73,7 @@ import casadi as ca
 import numpy as np
 
 from esm.common.compiled import compiled_function
+from esm.common.memo import BuiltFunctions
 from esm.model import InputIndex, StateIndex, casadi_state_derivative
 from esm.params import Surface, Vehicle
 from esm.simulate import rk4_step
@@ -81,6 +82,9 @@ from planner.plant import (Plant, PlantSimulator, actuator_response, dead_time_s
                            through_dead_time)
 
 log = logging.getLogger(__name__)
+
+#: The controller's Jacobian functions built in this process, by car, surface, step and actuators.
+_BUILT = BuiltFunctions(maxsize=8)
 
 N_STATES = len(StateIndex)
 N_INPUTS = len(InputIndex)
@@ -235,7 +239,10 @@ class TrackingController:
         self.u_lo, self.u_hi = np.empty(N_INPUTS), np.empty(N_INPUTS)
         self.u_lo[U.DELTA], self.u_lo[U.LAM] = -vehicle.delta_max_rad, vehicle.lam_min
         self.u_hi[U.DELTA], self.u_hi[U.LAM] = vehicle.delta_max_rad, vehicle.lam_max
-        self._jacobians = self._jacobian_function()
+        # Built once per car, surface, step and actuator numbers in a process (esm.common.memo).
+        key = (vehicle, surface, self.step_s, self.delay, tuple(np.ravel(self.alpha).tolist()),
+               tuple(np.ravel(self.alpha_mean).tolist()))
+        self._jacobians = _BUILT.get(key, self._jacobian_function)
         if compiled:
             self._jacobians = compiled_function(self._jacobians).function
         self._mapped: dict[int, ca.Function] = {}

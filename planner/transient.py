@@ -43,11 +43,15 @@ import casadi as ca
 import numpy as np
 
 from esm.common.compiled import CompiledFunction, compiled_function
+from esm.common.memo import BuiltFunctions
 from esm.model import StateIndex, dynamics, kinematics
 from esm.params import Surface, Vehicle
 from planner.road.footprint import corner_body_offsets
 
 log = logging.getLogger(__name__)
+
+#: The rollout and summary functions built in this process, by car, surface and numbers.
+_BUILT = BuiltFunctions(maxsize=8)
 
 #: Inputs of the symbolic rollout, in order.
 _ROLLOUT_INPUTS = ("v_mps", "beta_rad", "r_radps", "delta0_rad", "lam0", "delta_target_rad", "lam_target")
@@ -250,7 +254,10 @@ class TransientModel:
         self.check_stride = int(check_stride) if check_stride is not None else self.steps
         if self.check_stride < 1 or self.steps % self.check_stride:
             raise ValueError(f"check_stride must divide steps ({steps}), got {check_stride}")
-        self._one, self._summary = self._functions()
+        # Built once per car, surface and these numbers in a process (esm.common.memo).
+        key = (vehicle, surface, self.dt_s, self.steps, self.ramp_steps, self.substeps, self.check_stride,
+               self.delta_rate_max_radps, self.lam_rate_max_ps)
+        self._one, self._summary = _BUILT.get(key, self._functions)
         self._mapped: dict[int, ca.Function] = {1: self._one}
         self._summaries: dict[int, ca.Function] = {}
         if threads < 1:

@@ -16,10 +16,15 @@ from ocp.sweep import COLUMNS, build_tasks, run_sweep, start_points, straight_st
 from ocp.sweep.__main__ import main
 from ocp.sweep.results import ALL_COLUMNS, read_results, row_key, to_cells, write_results
 from ocp.sweep.tasks import error_row
+from planner.config import CONFIG_DIR
 from planner.drive import drive_scenario
 from planner.road import load_road
 
 distributed = pytest.importorskip("distributed")
+
+#: The default config without the cycle's deadline: a drive is then the same
+#: however slow or loaded the machine (two workers on two cores).
+NO_DEADLINE = CONFIG_DIR / "no_deadline.yaml"
 
 #: Columns that do not depend on the wall clock.
 DETERMINISTIC = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", "completed", "finish_time_s",
@@ -63,9 +68,10 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def swept(tracks, esm_cache, cluster, tmp_path_factory):
-    """The 2-task sweep (short, bend) run once for the module."""
+    """The 2-task sweep (short, bend) run once for the module, without the
+    cycle's deadline (so its rows equal direct drives on any machine)."""
     out = tmp_path_factory.mktemp("sweep_out")
-    tasks = build_tasks([tracks["short"], tracks["bend"]], cache_dir=esm_cache)
+    tasks = build_tasks([tracks["short"], tracks["bend"]], configs=[NO_DEADLINE], cache_dir=esm_cache)
     seen = []
     outcome = run_sweep(tasks, out, client=cluster[1], on_progress=seen.append)
     return tasks, out, outcome, seen
@@ -85,8 +91,8 @@ def test_two_task_sweep_rows_equal_direct_drives(swept, tracks, esm_cache):
     assert header[:len(COLUMNS)] == COLUMNS and header == ALL_COLUMNS
     assert [r["track"] for r in rows] == ["short", "bend"]          # task order, whatever the finishing order
     for row, name in zip(rows, ("short", "bend")):
-        res = drive_scenario(str(tracks[name]), 12.0, cache_dir=esm_cache)
-        # no search stopped on the deadline (these short roads plan fast), so both drives are the same
+        res = drive_scenario(str(tracks[name]), 12.0, config_path=NO_DEADLINE, cache_dir=esm_cache)
+        # no search stops on a deadline, so both drives are the same
         assert int(row["late_plans"]) == res.late_plans == 0
         assert row["status"] == res.status == "finished"
         assert row["completed"] == "true"
@@ -95,7 +101,7 @@ def test_two_task_sweep_rows_equal_direct_drives(swept, tracks, esm_cache):
         assert float(row["drift_time_share"]) == res.drift_time_share
         assert int(row["failed_plans"]) == res.failed_plans and int(row["replans"]) == res.replans
         assert float(row["s0_m"]) == 0.0 and float(row["v0_mps"]) == 12.0
-        assert row["vehicle"] == "reference_car" and row["surface"] == "gravel" and row["config"] == "default"
+        assert row["vehicle"] == "reference_car" and row["surface"] == "gravel" and row["config"] == "no_deadline"
         assert row["ocp_time_s"] == row["ratio"] == row["error"] == ""
         assert float(row["plan_time_median_ms"]) <= float(row["plan_time_p95_ms"]) <= float(row["plan_time_max_ms"])
         assert float(row["first_plan_ms"]) > 0.0 and int(row["replans"]) >= 2     # the cycles' times are the others'

@@ -16,11 +16,15 @@ from esm.manifold import default_cache_dir
 from ocp.sweep import build_tasks, run_sweep
 from ocp.sweep.__main__ import main
 from ocp.sweep.results import ALL_COLUMNS, read_results, row_key
+from planner.config import CONFIG_DIR
 from planner.drive import drive_scenario
 
 distributed = pytest.importorskip("distributed")
 
 TRACK = "name: short\nwidth_m: 10.0\nclosed: false\nsegments:\n  - straight: {length_m: 30.0}\n"
+#: The default config without the cycle's deadline: the row equals the direct
+#: drive however slow or loaded the machine.
+NO_DEADLINE = CONFIG_DIR / "no_deadline.yaml"
 CONE = "description: a cone in the middle\nobstacles:\n  - circle: {s_m: 18.0, d_m: 0.0, radius_m: 0.25}\n"
 
 
@@ -61,7 +65,7 @@ def test_bad_obstacle_file_exits_2_before_running(files, tmp_path, capsys, monke
 def test_a_sweep_row_names_its_obstacle_file_and_resumes_by_it(files, manifold, tmp_path):
     track, cone = files
     cache = default_cache_dir()
-    tasks = build_tasks([track], obstacles=["none", cone], cache_dir=cache)
+    tasks = build_tasks([track], obstacles=["none", cone], configs=[NO_DEADLINE], cache_dir=cache)
     assert [t.obstacles_name for t in tasks] == ["none", "cone"] and len({t.key() for t in tasks}) == 2
     with_ocp = build_tasks([track], obstacles=["none", cone], ocp=True)
     assert len({t.ocp_key() for t in with_ocp}) == 2               # the OCP depends on the obstacles
@@ -76,7 +80,7 @@ def test_a_sweep_row_names_its_obstacle_file_and_resumes_by_it(files, manifold, 
         assert header == ALL_COLUMNS and "obstacles" in header
         (row,) = rows
         assert row["obstacles"] == "cone" and row["status"] == "finished"
-        res = drive_scenario(str(track), 12.0, cache_dir=cache, obstacles=str(cone))   # the row is that drive
+        res = drive_scenario(str(track), 12.0, config_path=NO_DEADLINE, cache_dir=cache, obstacles=str(cone))  # that drive
         assert res.obstacle_free and float(row["finish_time_s"]) == res.finish_time_s
         assert "obstacles cone" in (out / "summary.md").read_text()
         # a results file from before the obstacles column: its rows are 'none', and resume as such

@@ -24,6 +24,7 @@ from ocp.sweep import build_tasks, run_sweep
 from ocp.sweep.__main__ import main
 from ocp.sweep.results import ALL_COLUMNS, read_results, row_key, summary_markdown, write_results
 from ocp.sweep.tasks import plant_for_task, task_row_base
+from planner.config import CONFIG_DIR
 from planner.drive import drive_scenario
 from planner.plant import PLANT_DIR, load_plant
 
@@ -31,6 +32,9 @@ distributed = pytest.importorskip("distributed")
 cloudpickle = pytest.importorskip("cloudpickle")
 
 PLANTS = ("ideal", "lagged", "mismatch_D_m15")
+#: The default config without the cycle's deadline, so that a row equals the
+#: direct drive however slow or loaded the machine (two workers on two cores).
+NO_DEADLINE = CONFIG_DIR / "no_deadline.yaml"
 #: Columns that do not depend on the wall clock (those of the old layout).
 DETERMINISTIC = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", "completed", "finish_time_s",
                  "max_abs_beta_rad", "drift_time_share", "failed_plans", "unsafe_plans", "replans", "on_road",
@@ -66,7 +70,7 @@ def client():
 def swept(track, esm_cache, client, tmp_path_factory):
     """One start of the straight under the three plants, run once for the module."""
     out = tmp_path_factory.mktemp("plant_sweep_out")
-    tasks = build_tasks([track], plants=PLANTS, cache_dir=esm_cache)
+    tasks = build_tasks([track], plants=PLANTS, configs=[NO_DEADLINE], cache_dir=esm_cache)
     outcome = run_sweep(tasks, out, client=client)
     return tasks, out, outcome
 
@@ -91,7 +95,7 @@ def test_plant_column_distinguishes_rows(swept, track, esm_cache):
         assert all(float(r[c]) >= 0.0 for c in TRACKING) and int(r["unrealised_plans"]) >= 0
         assert int(r["reference_plans"]) >= 0 and int(r["alternative_plans"]) >= 0
     # the lagged row is the direct closed-loop drive (deterministic: seeded noise)
-    res = drive_scenario(str(track), 12.0, cache_dir=esm_cache, plant="lagged")
+    res = drive_scenario(str(track), 12.0, config_path=NO_DEADLINE, cache_dir=esm_cache, plant="lagged")
     assert lagged["status"] == res.status and float(lagged["finish_time_s"]) == res.finish_time_s
     assert float(lagged["lateral_error_rms_m"]) == res.tracking.lateral_error_rms_m
     assert float(lagged["saturation_share"]) == res.tracking.saturation_share
@@ -105,10 +109,10 @@ def test_plant_column_distinguishes_rows(swept, track, esm_cache):
 
 def test_ideal_only_rows_equal_the_old_columns(swept, track, esm_cache):
     tasks, out, _ = swept
-    default = build_tasks([track], cache_dir=esm_cache)            # no plants given: ideal alone
+    default = build_tasks([track], configs=[NO_DEADLINE], cache_dir=esm_cache)     # no plants given: ideal alone
     assert [t.plant_name for t in default] == ["ideal"] and default[0] == tasks[0]
     ideal = read_results(out / "results.csv")[0]
-    res = drive_scenario(str(track), 12.0, cache_dir=esm_cache)     # perfect actuation, as before plants
+    res = drive_scenario(str(track), 12.0, config_path=NO_DEADLINE, cache_dir=esm_cache)     # perfect actuation
     assert ideal["status"] == res.status == "finished" and float(ideal["finish_time_s"]) == res.finish_time_s
     assert float(ideal["max_abs_beta_rad"]) == res.max_abs_beta_rad and int(ideal["replans"]) == res.replans
     assert float(ideal["drift_time_share"]) == res.drift_time_share

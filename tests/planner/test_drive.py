@@ -113,17 +113,20 @@ class WaitingPlanner(_Wrapped):
 def test_the_slowest_cycles_cpu_time_tells_waiting_from_computing(planner):
     """``cycle_cpu_ms`` holds the drive thread's CPU time in each replanning
     cycle (as many as ``cycle_time_ms``). A cycle that waited 0.3 s without
-    computing is the slowest by wall time, and its CPU time
-    (``slowest_cycle_cpu_ms``, the sweep's ``plan_time_max_cpu_ms``) is at
-    least 0.25 s below its wall time. With perfect actuation a cycle's
-    wall time is its searches' (``search_time_ms``)."""
+    computing shows the wait in its wall time and not in its CPU time. The
+    slowest cycle by wall time reports its CPU time (``slowest_cycle_cpu_ms``,
+    the sweep's ``plan_time_max_cpu_ms``) and, with perfect actuation, where
+    a cycle's wall time is its searches' (``search_time_ms``), its search
+    time. (Which cycle is the slowest depends on the machine and its load: a
+    computing cycle on a slow or busy machine may take longer than the wait.)"""
     res = drive(WaitingPlanner(planner, {3}), start_state(planner.road, 12.0))
     wall, cpu = res.cycle_time_ms, res.cycle_cpu_ms
     assert res.completed and len(cpu) == len(wall) == res.replans - 1 and np.all(cpu > 0.0)
-    assert int(np.argmax(wall)) == 2 and wall[2] >= 300.0
-    assert res.slowest_cycle_cpu_ms == cpu[2] < wall[2] - 250.0
+    assert wall[2] >= 300.0 and cpu[2] < wall[2] - 290.0
+    slowest = int(np.argmax(wall))
+    assert res.slowest_cycle_cpu_ms == cpu[slowest]
     # perfect actuation: a cycle is its searches
-    assert res.slowest_cycle_search_ms == wall[2]
+    assert res.slowest_cycle_search_ms == wall[slowest]
     np.testing.assert_array_equal(res.search_time_ms, res.plan_time_ms)
 
 

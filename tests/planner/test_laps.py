@@ -134,7 +134,7 @@ def test_esm_ramp_inputs_drive_the_model_along_the_ramp(manifold, vehicle, grave
             blend = np.column_stack([np.linspace(k.delta_rad, b.delta_rad[j], lib.M + 1),
                                      np.linspace(k.lam, b.lam[j], lib.M + 1)])
             for u, out in ((np.column_stack([fs.delta_rad, fs.lam]), new), (blend, old)):
-                end = simulate(vehicle, gravel, x0, t, u, dt_max_s=0.002).states[-1]
+                end = simulate(vehicle, gravel, x0, t, u, dt_max_s=0.005).states[-1]
                 out.append((np.hypot(end[S.X] - fs.x_m[-1], end[S.Y] - fs.y_m[-1]), abs(end[S.PSI] - fs.psi_rad[-1])))
     new, old = np.median(np.array(new), axis=0), np.median(np.array(old), axis=0)
     assert new[0] < 0.15 and new[1] < 0.02
