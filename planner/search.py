@@ -713,6 +713,16 @@ class Planner:
                 return n_tried, None
         return n_tried, children
 
+    def _side_bound_binds(self, key: StartKey) -> bool:
+        """True if ``primitives.side_speed_max_mps`` is on and some child of
+        start ``key`` goes sideways faster than it: only then can a ladder of
+        the measured car's children without the bound find a child that the
+        same ladder with it did not."""
+        side_max = self.config.primitives.side_speed_max_mps
+        if side_max <= 0.0:
+            return False
+        return bool(np.any(self.library.batch(key).side_speed_max_mps > side_max))
+
     def _peak_braking_slip(self) -> float | None:
         """The straight-line braking slip if it sits at the tyre's friction
         peak inside the slip bounds (snow, tarmac): braking alone then uses
@@ -1125,11 +1135,12 @@ class Planner:
             n_tried, children = children_of(extra_m=0.0 if root else self.tracking_margin_m)
         else:
             n_tried, children = measured_ladder(True)
-            if children is None and self.config.primitives.side_speed_max_mps > 0.0:
+            if children is None and self._side_bound_binds(nodes.start[nid]):
                 # The measured car may be sliding past the sideways-speed bound
                 # already (or be bound to: a car rotating fast at speed): it is
                 # where it is, so its own children are not held to the bound;
-                # theirs are again.
+                # theirs are again. (When the bound removed none of them, the
+                # ladder without it would find none either, so it is not run.)
                 n_tried, children = measured_ladder(False)
                 if children is not None:
                     log.debug("root: no child within the sideways-speed bound; %d kept without it", len(children))

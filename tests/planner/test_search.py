@@ -593,3 +593,42 @@ def test_a_measured_car_past_the_sideways_speed_bound_still_has_a_plan(setup, sh
     M = cfg.timing.steps_per_primitive
     assert side[:M + 1].max() > 17.0
     assert np.all(side[M + 1:] <= 17.0 + 1e-9)
+
+
+@pytest.mark.parametrize("side_max, retried", [(20.0, False), (1.0, True)])
+def test_the_ladder_without_the_sideways_speed_bound_runs_only_when_the_bound_removed_a_child(setup, side_max,
+                                                                                              retried):
+    """A measured car (a tracked planner's root) 8 m outside the U-turn's
+    straight at 10 m/s: every child fails the road check, so there is no
+    plan. At 10 m/s no child goes sideways faster than 20 m/s, so the ladder
+    without the bound would find none either and is not run; under a 1 m/s
+    bound some child passes it, and the ladder is run again without it
+    (and finds nothing on the road either)."""
+    from planner.drive import plant_limited_config
+    from planner.plant import load_plant
+    from planner.primitives import StartKey
+    from planner.state import State
+
+    veh, gravel, m, cfg = setup
+    road = load_road("uturn")
+    tracked = plant_limited_config(cfg.replace(closed_loop={"side_speed_max_mps": side_max}),
+                                   load_plant("lagged").on_nominal(veh, gravel))
+    planner = Planner(m, road, veh, gravel, tracked, tracked=True)
+    x, y = road.to_cartesian(np.array([10.0]), np.array([road.w_left(np.array([10.0]))[0] + 8.0]))
+    psi = float(road.theta(np.array([10.0]))[0])
+    state = State.from_arrays(np.array([float(x[0]), float(y[0]), psi, 10.0, 0.0, 0.0]), np.array([0.0, 0.3]))
+    key = StartKey(10.0, 0.0, 0.0, 0.0, 0.3)
+    peaks = planner.library.batch(key).side_speed_max_mps
+    assert peaks.max() <= 20.0 and (peaks.max() > side_max) == retried
+    bounds = []
+    inner = planner._children
+
+    def counting(*args, side_bound=True, **kwargs):
+        bounds.append(side_bound)
+        return inner(*args, side_bound=side_bound, **kwargs)
+
+    planner._children = counting
+    p = planner.plan(state, 0.0, 10.0)
+    assert not p.feasible
+    assert bounds.count(True) >= 2                    # the whole ladder with the bound ran
+    assert (False in bounds) == retried
