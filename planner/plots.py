@@ -137,6 +137,7 @@ def animate(result: DriveResult, road: Road, path: Path, max_frames: int = 150, 
     canvas = fig.canvas
     canvas.draw()                                  # the background: road, axes, ticks
     background = canvas.copy_from_bbox(fig.bbox)
+    size = canvas.get_width_height()
     images = []
     for i in frames:
         line.set_data(tr.x_m[: i + 1], tr.y_m[: i + 1])
@@ -150,8 +151,7 @@ def animate(result: DriveResult, road: Road, path: Path, max_frames: int = 150, 
         canvas.restore_region(background)
         for artist in (line, horizon, body, title):
             fig.draw_artist(artist)
-        w, h = canvas.get_width_height()
-        images.append(Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1))
+        images.append(Image.frombuffer("RGBA", size, bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1))
     plt.close(fig)
     images[0].save(str(path), save_all=True, append_images=images[1:], duration=100, loop=0)
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import logging
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -596,8 +596,7 @@ class PrimitiveLibrary:
                         r_radps=snap(tr.r_end_radps, p.lattice_r_radps), delta_rad=tr.delta_end_rad, lam=tr.lam_end,
                         xc_m=tr.xc_m, yc_m=tr.yc_m, psic_rad=tr.psic_rad, stray_m=tr.stray_m, chord_m=tr.chord_m,
                         corner_x_m=tr.corner_x_m, corner_y_m=tr.corner_y_m,
-                        side_speed_max_mps=(tr.side_speed_max_mps if p.side_speed_max_mps > 0.0
-                                            else np.full(len(tr.stray_m), np.nan)))
+                        side_speed_max_mps=self._side_speed_peaks(len(tr.stray_m), lambda: tr.side_speed_max_mps))
             parts = {name: np.concatenate([a, more[name]]) for name, a in parts.items()}
         else:
             parts = {name: a.copy() for name, a in parts.items()}
@@ -641,16 +640,17 @@ class PrimitiveLibrary:
         # End states of the ramp families lie on the lattices already.
         parts = dict(family=fam, v_mps=V[:, -1], beta_rad=B[:, -1], r_radps=R[:, -1], delta_rad=Dl[:, -1],
                      lam=Lm[:, -1], xc_m=xc, yc_m=yc, psic_rad=pc, stray_m=dev, chord_m=chord,
-                     corner_x_m=cx, corner_y_m=cy, side_speed_max_mps=self._side_speed_peaks(V, B))
+                     corner_x_m=cx, corner_y_m=cy,
+                     side_speed_max_mps=self._side_speed_peaks(len(V), lambda: np.abs(V * np.sin(B)).max(axis=1)))
         return parts
 
-    def _side_speed_peaks(self, V: np.ndarray, B: np.ndarray) -> np.ndarray:
-        """Largest ``v |sin(beta)|`` of each row of the samples ``V``, ``B``
-        (C, M+1) [m/s]; NaN when the bound is off
-        (``primitives.side_speed_max_mps`` 0), which saves the sines."""
+    def _side_speed_peaks(self, n: int, peaks: Callable[[], np.ndarray]) -> np.ndarray:
+        """(n,) the children's largest sideways speed ``v |sin(beta)|`` over
+        their samples [m/s], as ``peaks()`` gives it; NaN when the bound is off
+        (``primitives.side_speed_max_mps`` 0), without calling it."""
         if self.config.primitives.side_speed_max_mps <= 0.0:
-            return np.full(V.shape[0], np.nan)
-        return np.abs(V * np.sin(B)).max(axis=1)
+            return np.full(n, np.nan)
+        return peaks()
 
     def _ramps(self, k: StartKey, v1, b1, r1, d1, ls, l1, straight: np.ndarray | None = None):
         """Linear ramps (C, M+1) of ``v, beta, r`` from the start to the
