@@ -135,7 +135,7 @@ def _run_drive(args: argparse.Namespace) -> int:
                          "max_cycle_search": result.slowest_cycle_search_ms},
         "first_plan_ms": result.first_plan_ms,
         "s0_m": args.s0, "replans": result.replans, "failed_plans": result.failed_plans,
-        "unsafe_plans": result.unsafe_plans, "late_plans": result.late_plans, "family_share": result.family_share,
+        "unsafe_plans": result.unsafe_plans, "late_plans": result.late_plans, "extended_plans": result.extended_plans, "family_share": result.family_share,
         "refined_plans": result.refined_plans, "refine_fallbacks": result.refine_fallbacks,
         "config": config.to_dict(), "config_file": str(args.config) if args.config else "planner/configs/default.yaml",
         "plant": plant.to_dict(),

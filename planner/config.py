@@ -346,6 +346,12 @@ class TerminalConfig:
         doc="a search that ends without a safe horizon node (node budget, batch bound or deadline) returns the "
             "deepest, then furthest node with a recovery among this many of its deepest nodes (1 = the deepest, "
             "furthest node alone, safe or not)")
+    failsafe_extend: bool = field(
+        bool, doc="a committed reference about to run out (it ends before the next cycle's switch, and this "
+                  "cycle committed nothing) is extended by the recovery from its end, the chain of primitives "
+                  "the fail-safe tail found there (Planner.recovery_plan), so that the drive goes on calming "
+                  "down and replanning instead of ending no_plan (false = it ends there; the plain search never "
+                  "extends)")
     goal_lookahead: bool = field(bool, doc="a horizon node is the goal only if one of its children is on the "
                                            "road and within the envelope; else it is a dead end")
 

@@ -43,7 +43,7 @@ def active_sections(config: PlannerConfig) -> tuple[CostsConfig, TerminalConfig]
         w_edge_m=0.0, w_siblings_m=0.0, w_line_m_per_m2=0.0, terminal_extra_primitives=0)
     plain_terminal = dataclasses.replace(
         terminal, w_term_beta_m_per_rad2=0.0, w_term_r_m_per_radps2=0.0, w_term_course_m_per_rad2=0.0,
-        w_term_overspeed_m_per_mps2=0.0, goal_lookahead=False, failsafe_enabled=False)
+        w_term_overspeed_m_per_mps2=0.0, goal_lookahead=False, failsafe_enabled=False, failsafe_extend=False)
     return plain_costs, plain_terminal
 
 

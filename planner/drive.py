@@ -210,6 +210,14 @@ class DriveResult:
             deadline (``timing.search_deadline_s``, ``costs.improve_time_max_s``;
             :attr:`planner.search.PlanStats.late`): 0 means the lap does not
             depend on the machine's speed.
+        extended_plans: cycles that extended the committed reference, which
+            ended before the next cycle's switch, by the fail-safe recovery
+            from its end (``terminal.failsafe_extend``,
+            :meth:`planner.search.Planner.recovery_plan`): they committed
+            nothing, or only a plan without a recovery at its end, which
+            the extension then replaced (an unsafe cycle). Without it the
+            drive would have ended ``no_plan`` there, or gone on along a
+            plan whose end has no recovery.
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -251,6 +259,7 @@ class DriveResult:
     prefix_plans: int = 0
     recovered_plans: int = 0
     late_plans: int = 0
+    extended_plans: int = 0
     obstacle_free: bool = True
     obstacle_clearance_m: float = math.inf
     cycle_cpu_ms: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -402,6 +411,9 @@ class DriveCounters:
             followed by a plan searched from its end
             (``closed_loop.recovery_root``; not failed).
         late: cycles in which a search stopped on the wall-clock deadline.
+        extended: cycles that extended the committed reference, about to
+            run out, by the fail-safe recovery from its end
+            (``terminal.failsafe_extend``).
         search_time_ms: the part of each ``plan_time_ms`` [ms] spent in the
             searches (the rest: in closed loop, the realisations and the LQR design).
         cycle_cpu_ms: the CPU time of this thread [ms] in each replanning
@@ -428,6 +440,7 @@ class DriveCounters:
     prefix: int = 0
     recovered: int = 0
     late: int = 0
+    extended: int = 0
 
 
 @dataclasses.dataclass
@@ -460,6 +473,18 @@ class _Reference:
         self.s_m = np.concatenate([self.s_m[keep], plan.s_m])
         self.family = np.concatenate([self.family[keep], _sample_families(plan)])
         self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)])
+        self.i_now = 0
+
+    def extend(self, plan: Plan) -> None:
+        """Keep the samples from now on, then those of ``plan`` after its
+        first (``plan`` starts at the last sample)."""
+        keep, after = slice(self.i_now, None), slice(1, None)
+        self.t_s = np.concatenate([self.t_s[keep], plan.t_s[after]])
+        self.states = np.concatenate([self.states[keep], plan.states[after]])
+        self.inputs = np.concatenate([self.inputs[keep], plan.inputs[after]])
+        self.s_m = np.concatenate([self.s_m[keep], plan.s_m[after]])
+        self.family = np.concatenate([self.family[keep], _sample_families(plan)[after]])
+        self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)[after]])
         self.i_now = 0
 
     def start_at(self, i: int) -> State:
@@ -568,6 +593,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
 
     cl_cfg = planner.config.closed_loop
     resume = getattr(planner, "alternative", None)
+    extend = getattr(planner, "recovery_plan", None)
 
     def make_alternative(fault_sample: int, deadline: float) -> Plan | None:
         q = resume(fault_sample, cl_cfg.alternative_expansions, deadline)
@@ -587,6 +613,11 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         driven.commands.append(np.asarray(executor.commands)[-1:])
     next_lap_s = s_start + road.length_m if road.closed else math.inf
     cycle = 0
+
+    def extend_reference() -> bool:
+        return _extend_by_recovery(extend, ref, counters, cycle, executor if closed else None, road, vehicle,
+                                   cl_cfg.beta_max_rad)
+
     while True:
         i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, true_car,
                                                        next_lap_s, goal_s, closed)
@@ -612,7 +643,8 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
                                  else None),
                     alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
                     commit_prefix=cl_cfg.commit_prefix,
-                    recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0)
+                    recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0,
+                    extend=extend_reference if extend is not None else None)
         if len(counters.plan_time_ms) > n_timed:
             counters.cycle_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
     _report(progress, cycle, driven, s_start, goal_s, status)
@@ -852,7 +884,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             beta_max_rad: float, reference_fallback: bool = False, fallback_from_measured: bool = False,
             alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
             alternatives_time_max_s: float = math.inf, commit_prefix: bool = False,
-            recovery_steps: int = 0) -> None:
+            recovery_steps: int = 0, extend: Callable[[], bool] | None = None) -> bool:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -910,10 +942,50 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
 
     In closed loop a cycle's planning time (``counters.plan_time_ms``) is
     its searches', its realisations' and the committed reference's LQR
-    design (all must be done before the switch)."""
+    design (all must be done before the switch).
+
+    With ``extend`` (``terminal.failsafe_extend``: a call that extends the
+    committed reference by the fail-safe recovery from its end, True if it
+    did, :func:`_extend_by_recovery`), a cycle that commits nothing while
+    the committed reference ends before the next cycle's switch (within
+    ``n_rep_next`` samples) extends it, and so does a cycle whose plan
+    fails the fail-safe tail then, before that plan is committed as the
+    only one left: the committed reference's end had a recovery, the new
+    plan's has none. Its time counts with the cycle's.
+
+    Returns True if a plan was committed."""
+    n_timed = len(counters.plan_time_ms)
+
+    def extended() -> bool:
+        if extend is None or ref.last - ref.i_now > n_rep_next:
+            return False
+        t_ext = time.perf_counter()
+        done = extend()
+        if len(counters.plan_time_ms) > n_timed:
+            counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_ext)
+        return done
+
+    if _replan_cycle(make_plan, ref, counters, n_plan, cycle, n_rep_next, closed_loop, extended, road=road,
+                     vehicle=vehicle, beta_max_rad=beta_max_rad, reference_fallback=reference_fallback,
+                     fallback_from_measured=fallback_from_measured, alternative=alternative,
+                     alternatives=alternatives, alternatives_time_max_s=alternatives_time_max_s,
+                     commit_prefix=commit_prefix, recovery_steps=recovery_steps):
+        return True
+    extended()
+    return False
+
+
+def _replan_cycle(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int, n_rep_next: int,
+                  closed_loop: ClosedLoopExecutor | None, extended: Callable[[], bool], *, road: Road,
+                  vehicle: Vehicle, beta_max_rad: float, reference_fallback: bool, fallback_from_measured: bool,
+                  alternative: Callable[[int, float], Plan | None] | None, alternatives: int,
+                  alternatives_time_max_s: float, commit_prefix: bool, recovery_steps: int) -> bool:
+    """:func:`_replan`'s cycle: True if it committed a plan. ``extended()``
+    extends a committed reference that runs out before the next switch
+    (True if it did)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
-        return
+        return False
     t_pred, s_pred = float(ref.t_s[i_pred]), float(ref.s_m[i_pred])
     real_start = None                                   # the realisation's start: the plan's own first state
     if closed_loop is None:
@@ -936,9 +1008,10 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
         counters.kept += 1
         log.debug("cycle %d: new plan ends at %.2f s, before the committed one (%.2f s); kept the old",
                   cycle, p.t_s[-1], ref.t_s[-1])
-    elif p.feasible and not p.tail_safe and ref.last - ref.i_now > n_rep_next:
+    elif p.feasible and not p.tail_safe and (ref.last - ref.i_now > n_rep_next or extended()):
         # Fail-safe tail: the plan's end has no recovery; keep the committed
-        # plan while it lasts beyond the next cycle.
+        # plan while it lasts beyond the next cycle (or, about to run out,
+        # once extended by the recovery from its end).
         counters.unsafe += 1
         log.info("cycle %d (t = %.2f s): plan without a recovery at its end; kept the committed one",
                  cycle, p.t_s[0])
@@ -991,7 +1064,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
                         break
                     counters.unrealised += 1
                     log.info("cycle %d: kept the committed one", cycle)
-                    return
+                    return False
                 p = q
             if tries and not waived:
                 counters.alternatives += 1
@@ -1001,6 +1074,41 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             t_design = time.perf_counter()
             closed_loop.commit(ref.t_s, ref.states, ref.inputs)
             counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_design)   # the gains are due at the switch too
+        return True
+    return False
+
+
+def _extend_by_recovery(recovery_plan: Callable[..., Plan | None], ref: _Reference, counters: DriveCounters,
+                        cycle: int, closed_loop: ClosedLoopExecutor | None, road: Road, vehicle: Vehicle,
+                        beta_max_rad: float) -> bool:
+    """Extend the committed reference, about to run out, by the fail-safe
+    recovery from its last sample (``recovery_plan``, a
+    :meth:`planner.search.Planner.recovery_plan`): primitives on the road
+    and within the braking envelope to a calm state. In closed loop the
+    recovery is realised first, from the reference's last state (the
+    nominal car driven along it by the controller), and appended only if
+    that stays on the road within the side-slip bound; the executor then
+    designs the LQR of the extended reference. Returns True if the
+    reference was extended (``counters.extended``)."""
+    i = ref.last
+    tail = recovery_plan(ref.start_at(i), t0_s=float(ref.t_s[i]), s_ref_m=float(ref.s_m[i]))
+    if tail is None:
+        log.info("cycle %d: the committed reference runs out and its end has no recovery", cycle)
+        return False
+    if closed_loop is not None:
+        real = closed_loop.realise(tail.t_s, tail.states, tail.inputs, start=ref.states[i])
+        if not _within_bounds(road, vehicle, real.states, tail.s_m, beta_max_rad):
+            log.info("cycle %d: the committed reference runs out and the recovery from its end, as the "
+                     "controller would drive it, leaves the road or the side-slip bound", cycle)
+            return False
+        tail = dataclasses.replace(tail, states=real.states, inputs=real.inputs)
+    ref.extend(tail)
+    if closed_loop is not None:
+        closed_loop.commit(ref.t_s, ref.states, ref.inputs)
+    counters.extended += 1
+    log.info("cycle %d: the committed reference runs out; extended it by the recovery from its end (%d primitives, "
+             "to %.2f s)", cycle, tail.depth, float(tail.t_s[-1]))
+    return True
 
 
 def _within_bounds(road: Road, vehicle: Vehicle, states: np.ndarray, s_m: np.ndarray, beta_max_rad: float) -> bool:
@@ -1158,7 +1266,7 @@ def _result(*, status: str, finish_t: float | None, driven: DrivenSamples, count
                        unrealised_plans=counters.unrealised, reference_plans=counters.reference,
                        alternative_plans=counters.alternatives, stress_waived_plans=counters.stress_waived,
                        prefix_plans=counters.prefix, recovered_plans=counters.recovered, late_plans=counters.late,
-                       reason=reason if status == "no_plan" else None,
+                       extended_plans=counters.extended, reason=reason if status == "no_plan" else None,
                        obstacle_free=clearance > 0.0, obstacle_clearance_m=clearance)
 
 

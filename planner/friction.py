@@ -334,6 +334,10 @@ class FrictionAdaptingPlanner:
         return self.current.plan(state, t0_s=t0_s, s_ref_m=s_ref_m, keep_tree=keep_tree, realtime=realtime,
                                  **deadline)
 
+    def recovery_plan(self, state, t0_s: float = 0.0, s_ref_m: float | None = None):
+        """The current planner's :meth:`planner.search.Planner.recovery_plan`."""
+        return self.current.recovery_plan(state, t0_s=t0_s, s_ref_m=s_ref_m)
+
     def alternative(self, fault_sample: int, max_expansions: int, deadline: float = float("inf")):
         """The current planner's :meth:`planner.search.Planner.alternative`
         (the last plan came from it)."""

@@ -138,7 +138,8 @@ class PlanStats:
             (``timing.max_batches``) or ``late`` (the cycle's deadline) of the
             search whose plan is returned (an improvement search that stops
             on ``batches`` or ``late`` has no plan, and the one before it is
-            returned).
+            returned); ``recovery`` for a fail-safe recovery
+            (:meth:`Planner.recovery_plan`).
         cache_hits, cache_misses: primitive-cache use during this search.
         improved: improvement searches (``costs.improve_weights``) whose
             plan replaced the plan before them.
@@ -344,6 +345,15 @@ class Children:
         per_child = {f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)
                      if f.name not in ("n_tried", "placed_x_m", "placed_y_m")}
         return dataclasses.replace(self, **per_child)
+
+
+def _link(key: StartKey, children: Children, i: int) -> tuple[StartKey, int, tuple[float, float, float, float],
+                                                              StartKey]:
+    """Child ``i`` of the batch of start ``key`` as a link of a chain:
+    ``(batch key, row, end pose, end key)``."""
+    ch = children
+    return (key, int(ch.rows[i]), (ch.x_m[i], ch.y_m[i], ch.psi_rad[i], ch.s_m[i]),
+            StartKey(ch.v_mps[i], ch.beta_rad[i], ch.r_radps[i], ch.delta_rad[i], ch.lam[i]))
 
 
 class _Search:
@@ -757,26 +767,77 @@ class Planner:
         within the braking envelope and ends calm (``|beta| <=
         failsafe_beta_max_rad``). Each level follows the ``failsafe_breadth``
         calmest children (smallest ``|beta|``; ties keep the batch order)."""
+        return self._recovery_chain(pose, key) is not None
+
+    def _recovery_chain(self, pose: tuple[float, float, float, float], key: StartKey,
+                        chained: bool = False) -> list[tuple[StartKey, int, tuple[float, float, float, float],
+                                                             StartKey]] | None:
+        """The recovery :meth:`has_recovery` finds from ``pose`` and ``key``,
+        as its primitives in order, each ``(batch key, row, end pose, end
+        key)``, ending at a calm child of the first level that has one: the
+        calmest, or with ``chained`` the one furthest along the road (of the
+        ``failsafe_breadth`` furthest) that has a recovery of its own, so
+        that the car can go on from there (else the calmest). None when
+        there is none."""
         term = self.config.terminal
-        frontier = [(pose, key)]
+        frontier = [(pose, key, ())]
         for _ in range(term.failsafe_depth):
             nxt = []
-            for p, k in frontier:
+            for p, k, path in frontier:
                 children = self._children(p, k, self.envelope_bound, prune_lateral=False,
                                           extra_m=self.tracking_margin_m)[1]
                 if children is None:
                     continue
                 calm = np.abs(children.beta_rad)
-                if np.min(calm) <= term.failsafe_beta_max_rad:
-                    return True
-                for i in np.argsort(calm, kind="stable")[:term.failsafe_breadth].tolist():
-                    nxt.append(((children.x_m[i], children.y_m[i], children.psi_rad[i], children.s_m[i]),
-                                StartKey(children.v_mps[i], children.beta_rad[i], children.r_radps[i],
-                                         children.delta_rad[i], children.lam[i])))
+                order = np.argsort(calm, kind="stable")
+                if calm[order[0]] <= term.failsafe_beta_max_rad:
+                    if not chained:
+                        return list(path) + [_link(k, children, int(order[0]))]
+                    ok = np.flatnonzero(calm <= term.failsafe_beta_max_rad)
+                    for i in ok[np.argsort(-children.s_m[ok], kind="stable")][:term.failsafe_breadth].tolist():
+                        link = _link(k, children, i)
+                        if self.has_recovery(link[2], link[3]):
+                            return list(path) + [link]
+                    return list(path) + [_link(k, children, int(order[0]))]
+                for i in order[:term.failsafe_breadth].tolist():
+                    link = _link(k, children, i)
+                    nxt.append((link[2], link[3], path + (link,)))
             frontier = nxt[:term.failsafe_breadth]
             if not frontier:
-                return False
-        return False
+                return None
+        return None
+
+    def recovery_plan(self, state: State, t0_s: float = 0.0, s_ref_m: float | None = None) -> Plan | None:
+        """The fail-safe recovery from ``state`` (at time ``t0_s`` [s]) as a
+        plan: the chain of at most ``terminal.failsafe_depth`` primitives on
+        the road and within the braking envelope to a calm state that the
+        fail-safe tail requires of every committed plan's end
+        (:meth:`has_recovery`; it ends at the calm child furthest along the
+        road that has a recovery of its own, else at the calmest). A drive
+        appends it to a committed reference that would otherwise run out
+        (``terminal.failsafe_extend``). ``s_ref_m``: as in :meth:`plan`.
+
+        Returns:
+            The plan (``stats.stop_reason`` ``"recovery"``), or None when ``state``
+            has no recovery, or the extension is off (``terminal.failsafe_extend``
+            false, or the plain search, which has no fail-safe tail).
+        """
+        term = self.active_terminal
+        if not (term.failsafe_enabled and term.failsafe_extend):
+            return None
+        t_start = time.perf_counter()
+        s_root = self._root_progress(state, s_ref_m)
+        pose = (state.x_m, state.y_m, state.psi_rad, s_root)
+        nodes = NodeStore(pose, StartKey(state.v_mps, state.beta_rad, state.r_radps, state.delta_rad, state.lam))
+        chain = self._recovery_chain(pose, nodes.start[0], chained=True)
+        if chain is None:
+            return None
+        ids = [0]
+        for batch_key, row, end, end_key in chain:
+            ids.append(nodes.add(ids[-1], batch_key, row, end, end_key, 0.0))
+        plan = self._assemble(state, t0_s, s_root, ids[1:], nodes)
+        return dataclasses.replace(plan, stats=PlanStats(0, 0, 0, 1e3 * (time.perf_counter() - t_start),
+                                                         len(chain), "recovery", 0, 0))
 
     def _has_viable_child(self, pose: tuple[float, float, float, float], key: StartKey,
                           prune_env: EnvelopeBound | None) -> bool:

@@ -56,14 +56,16 @@ COLUMNS = ("track", "vehicle", "surface", "config", "s0_m", "v0_mps", "status", 
 #: the CPU time of the drive's thread in its slowest replanning cycle
 #: [ms] (far below ``plan_time_max_ms``, that cycle waited for a core); and
 #: the wall time of that cycle's searches [ms] (the rest of it went to the
-#: realisations and the LQR design).
+#: realisations and the LQR design); and the cycles that extended the
+#: committed reference, about to run out, by the fail-safe recovery from
+#: its end (``terminal.failsafe_extend``) [-].
 EXTRA_COLUMNS = ("s0_nominal_m", "surface_D", "unsafe_plans", "replans", "on_road", "ocp_status",
                  "ocp_iterations", "drive_wall_s", "ocp_wall_s", "refined_plans", "refine_fallbacks",
                  "plant", "reason", "end_s_m", "lateral_error_rms_m", "lateral_error_max_m", "heading_error_rms_rad",
                  "beta_error_rms_rad", "saturation_share", "unrealised_plans", "obstacles",
                  "D_scale_estimate", "D_scale_planned", "reference_plans", "alternative_plans",
                  "stress_waived_plans", "late_plans", "prefix_plans", "first_plan_ms", "recovered_plans",
-                 "plan_time_max_cpu_ms", "plan_time_max_search_ms")
+                 "plan_time_max_cpu_ms", "plan_time_max_search_ms", "extended_plans")
 ALL_COLUMNS = COLUMNS + EXTRA_COLUMNS
 #: The plant of a stored row without one: a ``results.csv`` from before the
 #: ``plant`` column was driven with perfect actuation.

@@ -435,7 +435,7 @@ def _drive_row(task: SweepTask) -> tuple[dict[str, Any], tuple]:
         "max_abs_beta_rad": float(res.max_abs_beta_rad), "drift_time_share": float(res.drift_time_share),
         "plan_time_median_ms": stats[0], "plan_time_p95_ms": stats[1], "plan_time_max_ms": stats[2],
         "failed_plans": int(res.failed_plans), "unsafe_plans": int(res.unsafe_plans),
-        "late_plans": int(res.late_plans), "first_plan_ms": res.first_plan_ms,
+        "late_plans": int(res.late_plans), "first_plan_ms": res.first_plan_ms, "extended_plans": int(res.extended_plans),
         "plan_time_max_cpu_ms": res.slowest_cycle_cpu_ms, "plan_time_max_search_ms": res.slowest_cycle_search_ms,
         "replans": int(res.replans), "on_road": bool(res.on_road), "refined_plans": int(res.refined_plans),
         "refine_fallbacks": ";".join(f"{k}:{v}" for k, v in res.refine_fallbacks.items()),

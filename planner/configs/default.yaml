@@ -124,6 +124,7 @@ terminal:                      # terminal viability at the horizon: the search e
   failsafe_breadth: 6          # [-] calmest children followed per level
   failsafe_beta_max_rad: 0.15  # [rad]
   failsafe_partial_candidates: 4  # [-] a search without a safe horizon node returns the deepest, furthest node with a recovery among this many of its deepest (1 = the deepest alone)
+  failsafe_extend: true        # a committed reference about to run out, with nothing committed to replace it, is extended by the recovery from its end (false = the drive ends no_plan there)
   goal_lookahead: false          # a horizon node is the goal only if one of its children stays on the road
 
 road:                          # the road as the search sees it

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from esm.common.errors import ConfigError
+from esm.model import StateIndex
 from esm.params import load_surface, load_vehicle
 from planner.config import DEFAULT_CONFIG_PATH, load_planner_config
 from planner.drive import drive, start_state
@@ -16,6 +17,8 @@ from planner.road import load_road
 from planner.search import PlanStats, Planner
 
 from machine_free import machine_free
+
+S = StateIndex
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +81,60 @@ def test_drive_stops_cleanly_when_nothing_is_left(planner):
     # The car drove the whole first plan, then stopped.
     first = planner.plan(start_state(planner.road, 12.0))
     assert res.trajectory.t_s[-1] == pytest.approx(first.t_s[-1])
+
+
+class _GivingUp(_Wrapped):
+    """Wraps a planner; every call from the second on finds no plan (it
+    searches from the root moved 40 m beside the road), and the fail-safe
+    recovery is the inner planner's."""
+
+    def plan(self, state, t0_s=0.0, s_ref_m=None, keep_tree=False, realtime=True):
+        k, self.calls = self.calls, self.calls + 1
+        if k > 0:
+            state = dataclasses.replace(state, y_m=state.y_m + 40.0)
+        return self.inner.plan(state, t0_s, s_ref_m, keep_tree, realtime)
+
+    def recovery_plan(self, state, t0_s=0.0, s_ref_m=None):
+        return self.inner.recovery_plan(state, t0_s=t0_s, s_ref_m=s_ref_m)
+
+
+@pytest.mark.parametrize("extend", [True, False])
+def test_a_reference_about_to_run_out_goes_on_into_the_recovery_from_its_end(planner, extend):
+    """``terminal.failsafe_extend``: every cycle after the first plan finds
+    nothing, so the committed reference is about to run out. The drive
+    then appends the fail-safe recovery from its end
+    (:meth:`Planner.recovery_plan`) and drives it: the samples after the
+    first plan are that recovery's, exactly; each later extension starts
+    where the last ended, calm, so the car drives on along the road until no
+    recovery is left (2 m before the U-turn's end, where no primitive
+    fits on the road any more), and the drive ends ``no_plan`` there, 30 m
+    further and 6 s later, calm. Without the option the car stops at the
+    first plan's end (as without a recovery)."""
+    from planner.state import State
+
+    cfg = planner.config.replace(terminal={"failsafe_extend": extend})
+    inner = Planner(planner.manifold, planner.road, planner.vehicle, planner.surface, cfg)
+    start = start_state(planner.road, 12.0)
+    res = drive(_GivingUp(inner, ()), start)
+    first = inner.plan(start)
+    t = res.trajectory.t_s
+    assert res.status == "no_plan" and res.on_road and not res.completed
+    if not extend:
+        assert res.extended_plans == 0 and t[-1] == pytest.approx(first.t_s[-1])
+        return
+    end = State.from_arrays(first.states[-1], first.inputs[-1])
+    end = dataclasses.replace(end, **dict(zip(("v_mps", "beta_rad", "r_radps", "delta_rad", "lam"),
+                                              first.node_keys[-1].tolist())))
+    tail = inner.recovery_plan(end, t0_s=float(first.t_s[-1]), s_ref_m=float(first.s_m[-1]))
+    i0 = len(first.t_s) - 1
+    n = len(tail.t_s)
+    np.testing.assert_allclose(t[i0:i0 + n], tail.t_s, rtol=0.0, atol=1e-9)
+    np.testing.assert_array_equal(res.trajectory.x_m[i0:i0 + n], tail.states[:, S.X])
+    np.testing.assert_array_equal(res.trajectory.beta_rad[i0:i0 + n], tail.states[:, S.BETA])
+    assert res.extended_plans >= 3 and res.failed_plans == res.replans - 1
+    assert t[-1] > first.t_s[-1] + 5.0 and res.trajectory.s_m[-1] > first.s_m[-1] + 25.0
+    assert res.trajectory.s_m[-1] > planner.road.finish_s_m - 5.0
+    assert abs(res.trajectory.beta_rad[-1]) <= cfg.terminal.failsafe_beta_max_rad + cfg.primitives.lattice_beta_rad
 
 
 class LatePlanner(_Wrapped):
@@ -658,7 +715,7 @@ class _PickyRealisation(_OffsetPrediction):
         super().__init__(math.inf, math.inf)
         self.fault_from, self.fault_to, self.delay_s, self.roots, self.faulted = t_from, t_to, delay_s, set(), 0
 
-    def realise(self, t_s, states, inputs, nominal_ok=None):
+    def realise(self, t_s, states, inputs, nominal_ok=None, start=None):
         import time
 
         from planner.tracking import Realisation
@@ -701,7 +758,7 @@ class _StressedCarSpins(_OffsetPrediction):
         super().__init__(math.inf, math.inf)
         self.fault_from, self.fault_to = t_from, t_to
 
-    def realise(self, t_s, states, inputs, nominal_ok=None):
+    def realise(self, t_s, states, inputs, nominal_ok=None, start=None):
         from planner.tracking import Realisation
 
         stressed = np.array(states, dtype=float)
@@ -733,7 +790,7 @@ class _NominalCarFaultsLate(_OffsetPrediction):
         super().__init__(math.inf, math.inf)
         self.fault_from, self.fault_to = t_from, t_to
 
-    def realise(self, t_s, states, inputs, nominal_ok=None):
+    def realise(self, t_s, states, inputs, nominal_ok=None, start=None):
         from planner.tracking import Realisation
 
         x = np.array(states, dtype=float)
@@ -742,24 +799,29 @@ class _NominalCarFaultsLate(_OffsetPrediction):
         return Realisation(x, inputs)
 
 
-@pytest.mark.parametrize("commit_prefix", [True, False])
-def test_the_fault_free_prefix_of_a_plan_is_committed_when_the_committed_one_runs_out(planner, commit_prefix):
+@pytest.mark.parametrize("commit_prefix, extend", [(True, True), (False, True), (False, False)])
+def test_the_fault_free_prefix_of_a_plan_is_committed_when_the_committed_one_runs_out(planner, commit_prefix,
+                                                                                      extend):
     """Closed loop: every plan with its root at 1.0-6.5 s fails its
     realisation on the nominal car in its fifth primitive, so the first
     plan (to 6.4 s) runs on. With ``closed_loop.commit_prefix``, the cycle
     whose switch it would not outlast by a cycle commits the new plan's
     first four primitives, the fault-free part, which lasts longer
     (``prefix_plans``; the sample of the fault is never committed), and the
-    lap finishes on the road. Without it the first plan runs out and the
-    drive ends ``no_plan``."""
+    lap finishes on the road. Without it, ``terminal.failsafe_extend``
+    appends the recovery from the first plan's end instead (its
+    realisation, from 6.4 s, is fine), the car drives into it, the cycles
+    from 6.5 s on plan again and the lap finishes; without either the first
+    plan runs out and the drive ends ``no_plan``."""
     road = planner.road
-    cfg = planner.config.replace(closed_loop={"commit_prefix": commit_prefix})
+    cfg = planner.config.replace(closed_loop={"commit_prefix": commit_prefix}, terminal={"failsafe_extend": extend})
     p = Planner(planner.manifold, road, planner.vehicle, planner.surface, cfg)
     res = drive(p, start_state(road, 12.0), executor=_NominalCarFaultsLate(1.0, 6.5))
     assert res.failed_plans == 0 and res.stress_waived_plans == 0
     if commit_prefix:
-        assert res.completed and res.on_road and res.prefix_plans >= 1
+        assert res.completed and res.on_road and res.prefix_plans >= 1 and res.extended_plans == 0
         assert np.max(np.abs(res.trajectory.beta_rad)) < 1.3
+    elif extend:
+        assert res.completed and res.on_road and res.prefix_plans == 0 and res.extended_plans >= 1
     else:
-        assert res.status == "no_plan" and res.prefix_plans == 0
-    print(res.status, res.prefix_plans, res.unrealised_plans, res.finish_time_s)
+        assert res.status == "no_plan" and res.prefix_plans == 0 and res.extended_plans == 0

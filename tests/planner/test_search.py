@@ -143,6 +143,50 @@ def test_plan_stays_on_the_road(uturn_planner):
         assert np.all(on)
 
 
+def test_the_recovery_plan_is_the_chain_the_fail_safe_tail_found(uturn_planner):
+    """:meth:`Planner.recovery_plan` from every node of a U-turn plan, where
+    :meth:`Planner.has_recovery` says there is a recovery: it starts at the
+    node's state, is at most ``failsafe_depth`` primitives long, on the
+    road at every output sample and calm at its end, and one primitive
+    long when one child is calm already (the straight start's; the
+    drift's node past |beta| 0.9 rad needs two). None where there is no
+    recovery (16 m/s at s = 10 m, above the braking envelope of the bend)
+    and when ``failsafe_extend`` is off."""
+    from planner.primitives import StartKey
+    from planner.state import State
+
+    pl = uturn_planner
+    road, veh, term = pl.road, pl.vehicle, pl.config.terminal
+    M, dt = pl.config.timing.steps_per_primitive, pl.config.timing.integration_step_s
+    p = pl.plan(start_state(road, 12.0))
+    depths = []
+    for j in range(p.depth + 1):
+        k, s_m = p.node_keys[j], float(p.s_m[j * M])
+        st = State(*p.states[j * M, :3], *k[:3], *k[3:])
+        r = pl.recovery_plan(st, t0_s=2.0, s_ref_m=s_m)
+        assert (r is not None) == pl.has_recovery((st.x_m, st.y_m, st.psi_rad, s_m), StartKey(*k))
+        if r is None:
+            continue
+        assert r.stats.stop_reason == "recovery"
+        assert 1 <= r.depth <= term.failsafe_depth and len(r.t_s) == r.depth * M + 1
+        np.testing.assert_allclose(r.t_s, 2.0 + dt * np.arange(len(r.t_s)), rtol=0.0, atol=1e-12)
+        np.testing.assert_array_equal(r.states[0], st.to_array())
+        # calm at its end: the end's start key (as the check reads it), and
+        # its sample within a lattice step of that
+        assert abs(r.node_keys[-1, 1]) <= term.failsafe_beta_max_rad
+        assert abs(r.states[-1, S.BETA]) <= term.failsafe_beta_max_rad + pl.config.primitives.lattice_beta_rad
+        assert r.depth == 1 or abs(r.node_keys[1, 1]) > term.failsafe_beta_max_rad
+        assert np.all(road.footprint_on_road(r.states[:, S.X], r.states[:, S.Y], r.states[:, S.PSI],
+                                             veh.length_m, veh.width_m, s_hint=r.s_m))
+        depths.append((abs(st.beta_rad), r.depth))
+    assert depths[0] == (0.0, 1)
+    assert max(depths)[0] > 0.9 and max(depths)[1] == 2
+    assert pl.recovery_plan(start_state(road, 16.0, s_m=10.0), s_ref_m=10.0) is None
+    off = Planner(pl.manifold, road, veh, pl.surface, pl.config.replace(terminal={"failsafe_extend": False}))
+    assert off.recovery_plan(start_state(road, 12.0), s_ref_m=0.0) is None
+    assert pl.recovery_plan(start_state(road, 12.0), s_ref_m=0.0) is not None
+
+
 def test_plan_is_deterministic(setup):
     veh, sur, m, cfg = setup
     road = load_road("uturn")
