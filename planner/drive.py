@@ -210,14 +210,12 @@ class DriveResult:
             deadline (``timing.search_deadline_s``, ``costs.improve_time_max_s``;
             :attr:`planner.search.PlanStats.late`): 0 means the lap does not
             depend on the machine's speed.
-        extended_plans: cycles that extended the committed reference, which
-            ended before the next cycle's switch, by the fail-safe recovery
-            from its end (``terminal.failsafe_extend``,
-            :meth:`planner.search.Planner.recovery_plan`): they committed
-            nothing, or only a plan without a recovery at its end, which
-            the extension then replaced (an unsafe cycle). Without it the
-            drive would have ended ``no_plan`` there, or gone on along a
-            plan whose end has no recovery.
+        extended_plans: cycles that committed nothing while the committed
+            reference ended before the next cycle's switch, and extended it
+            by the fail-safe recovery from its end
+            (``terminal.failsafe_extend``,
+            :meth:`planner.search.Planner.recovery_plan`): without it the
+            drive would have ended ``no_plan`` there.
 
         reason: why a ``no_plan`` drive stopped (``"no feasible plan from the
             start"``, or ``"blocked at s = 25.0 m"`` with the station of the
@@ -948,41 +946,33 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     committed reference by the fail-safe recovery from its end, True if it
     did, :func:`_extend_by_recovery`), a cycle that commits nothing while
     the committed reference ends before the next cycle's switch (within
-    ``n_rep_next`` samples) extends it, and so does a cycle whose plan
-    fails the fail-safe tail then, before that plan is committed as the
-    only one left: the committed reference's end had a recovery, the new
-    plan's has none. Its time counts with the cycle's.
+    ``n_rep_next`` samples) extends it. (A plan without a recovery at its
+    end is still committed then, as before: it carries the car 6.4 s on, a
+    recovery 0.8-1.6 s, and the next cycle usually replaces it.) The
+    extension's time counts with the cycle's.
 
     Returns True if a plan was committed."""
     n_timed = len(counters.plan_time_ms)
-
-    def extended() -> bool:
-        if extend is None or ref.last - ref.i_now > n_rep_next:
-            return False
-        t_ext = time.perf_counter()
-        done = extend()
-        if len(counters.plan_time_ms) > n_timed:
-            counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_ext)
-        return done
-
-    if _replan_cycle(make_plan, ref, counters, n_plan, cycle, n_rep_next, closed_loop, extended, road=road,
+    if _replan_cycle(make_plan, ref, counters, n_plan, cycle, n_rep_next, closed_loop, road=road,
                      vehicle=vehicle, beta_max_rad=beta_max_rad, reference_fallback=reference_fallback,
                      fallback_from_measured=fallback_from_measured, alternative=alternative,
                      alternatives=alternatives, alternatives_time_max_s=alternatives_time_max_s,
                      commit_prefix=commit_prefix, recovery_steps=recovery_steps):
         return True
-    extended()
+    if extend is not None and ref.last - ref.i_now <= n_rep_next:
+        t_ext = time.perf_counter()
+        extend()
+        if len(counters.plan_time_ms) > n_timed:
+            counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_ext)
     return False
 
 
 def _replan_cycle(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int, n_rep_next: int,
-                  closed_loop: ClosedLoopExecutor | None, extended: Callable[[], bool], *, road: Road,
+                  closed_loop: ClosedLoopExecutor | None, *, road: Road,
                   vehicle: Vehicle, beta_max_rad: float, reference_fallback: bool, fallback_from_measured: bool,
                   alternative: Callable[[int, float], Plan | None] | None, alternatives: int,
                   alternatives_time_max_s: float, commit_prefix: bool, recovery_steps: int) -> bool:
-    """:func:`_replan`'s cycle: True if it committed a plan. ``extended()``
-    extends a committed reference that runs out before the next switch
-    (True if it did)."""
+    """:func:`_replan`'s cycle: True if it committed a plan."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return False
@@ -1008,10 +998,9 @@ def _replan_cycle(make_plan, ref: _Reference, counters: DriveCounters, n_plan: i
         counters.kept += 1
         log.debug("cycle %d: new plan ends at %.2f s, before the committed one (%.2f s); kept the old",
                   cycle, p.t_s[-1], ref.t_s[-1])
-    elif p.feasible and not p.tail_safe and (ref.last - ref.i_now > n_rep_next or extended()):
+    elif p.feasible and not p.tail_safe and ref.last - ref.i_now > n_rep_next:
         # Fail-safe tail: the plan's end has no recovery; keep the committed
-        # plan while it lasts beyond the next cycle (or, about to run out,
-        # once extended by the recovery from its end).
+        # plan while it lasts beyond the next cycle.
         counters.unsafe += 1
         log.info("cycle %d (t = %.2f s): plan without a recovery at its end; kept the committed one",
                  cycle, p.t_s[0])
