@@ -137,6 +137,28 @@ def test_a_reference_about_to_run_out_goes_on_into_the_recovery_from_its_end(pla
     assert abs(res.trajectory.beta_rad[-1]) <= cfg.terminal.failsafe_beta_max_rad + cfg.primitives.lattice_beta_rad
 
 
+def test_a_tracked_car_drives_on_into_the_realised_recovery(planner):
+    """``terminal.failsafe_extend`` in closed loop, with the real executor:
+    the lagged plant (lags, dead time, noise) tracks the first plan, then
+    every cycle finds nothing. The recovery from the reference's end is
+    realised (the nominal car under the controller) and appended, the LQR
+    of the extended reference is designed, and the true car drives on into
+    it, three times here: past the first plan's end (6.4 s) by more than
+    two primitives, on the road, within 0.3 m of the reference it tracks."""
+    from planner.drive import planner_for_plant
+    from planner.plant import load_plant
+
+    road, veh, sur = planner.road, planner.vehicle, planner.surface
+    start = start_state(road, 12.0)
+    inner, ex = planner_for_plant(planner.manifold, road, veh, sur, planner.config,
+                                  load_plant("lagged").on_nominal(veh, sur), start)
+    res = drive(_GivingUp(inner, ()), start, executor=ex)
+    step = planner.config.timing.primitive_duration_s
+    assert res.status == "no_plan" and res.on_road and res.extended_plans >= 1
+    assert res.trajectory.t_s[-1] > planner.config.timing.horizon_primitives * step + 2 * step
+    assert res.tracking.lateral_error_max_m < 0.3
+
+
 class LatePlanner(_Wrapped):
     """Wraps a planner; marks its plans on the given cycles as late (a
     search stopped on the wall-clock deadline)."""
