@@ -107,8 +107,8 @@ def test_a_reference_about_to_run_out_goes_on_into_the_recovery_from_its_end(pla
     first plan are that recovery's, exactly; each later extension starts
     where the last ended, calm, so the car drives on along the road until no
     recovery is left (2 m before the U-turn's end, where no primitive
-    fits on the road any more), and the drive ends ``no_plan`` there, 30 m
-    further and 6 s later, calm. Without the option the car stops at the
+    fits on the road any more), and the drive ends ``no_plan`` there, 44 m
+    further and 6.4 s later, calm. Without the option the car stops at the
     first plan's end (as without a recovery)."""
     from planner.state import State
 
