@@ -464,25 +464,22 @@ class _Reference:
 
     def commit(self, plan: Plan, i_switch: int) -> None:
         """Keep the samples from now to ``i_switch`` (excluded), then ``plan``."""
-        keep = slice(self.i_now, i_switch)
-        self.t_s = np.concatenate([self.t_s[keep], plan.t_s])
-        self.states = np.concatenate([self.states[keep], plan.states])
-        self.inputs = np.concatenate([self.inputs[keep], plan.inputs])
-        self.s_m = np.concatenate([self.s_m[keep], plan.s_m])
-        self.family = np.concatenate([self.family[keep], _sample_families(plan)])
-        self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)])
-        self.i_now = 0
+        self._join(slice(self.i_now, i_switch), plan, slice(None))
 
     def extend(self, plan: Plan) -> None:
         """Keep the samples from now on, then those of ``plan`` after its
         first (``plan`` starts at the last sample)."""
-        keep, after = slice(self.i_now, None), slice(1, None)
-        self.t_s = np.concatenate([self.t_s[keep], plan.t_s[after]])
-        self.states = np.concatenate([self.states[keep], plan.states[after]])
-        self.inputs = np.concatenate([self.inputs[keep], plan.inputs[after]])
-        self.s_m = np.concatenate([self.s_m[keep], plan.s_m[after]])
-        self.family = np.concatenate([self.family[keep], _sample_families(plan)[after]])
-        self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)[after]])
+        self._join(slice(self.i_now, None), plan, slice(1, None))
+
+    def _join(self, keep: slice, plan: Plan, taken: slice) -> None:
+        """The samples ``keep`` of this reference, then the samples ``taken``
+        of ``plan``; now is the first of them."""
+        self.t_s = np.concatenate([self.t_s[keep], plan.t_s[taken]])
+        self.states = np.concatenate([self.states[keep], plan.states[taken]])
+        self.inputs = np.concatenate([self.inputs[keep], plan.inputs[taken]])
+        self.s_m = np.concatenate([self.s_m[keep], plan.s_m[taken]])
+        self.family = np.concatenate([self.family[keep], _sample_families(plan)[taken]])
+        self.keys = np.concatenate([self.keys[keep], _sample_keys(plan)[taken]])
         self.i_now = 0
 
     def start_at(self, i: int) -> State:
@@ -591,7 +588,7 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
 
     cl_cfg = planner.config.closed_loop
     resume = getattr(planner, "alternative", None)
-    extend = getattr(planner, "recovery_plan", None)
+    plan_recovery = getattr(planner, "recovery_plan", None)
 
     def make_alternative(fault_sample: int, deadline: float) -> Plan | None:
         q = resume(fault_sample, cl_cfg.alternative_expansions, deadline)
@@ -611,11 +608,6 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         driven.commands.append(np.asarray(executor.commands)[-1:])
     next_lap_s = s_start + road.length_m if road.closed else math.inf
     cycle = 0
-
-    def extend_reference() -> bool:
-        return _extend_by_recovery(extend, ref, counters, cycle, executor if closed else None, road, vehicle,
-                                   cl_cfg.beta_max_rad)
-
     while True:
         i_end, next_lap_s, status, finish_t = _advance(executor, ref, n_rep, driven, counters, road, true_car,
                                                        next_lap_s, goal_s, closed)
@@ -633,16 +625,26 @@ def drive(planner: PlannerLike, start: State, laps: int = 1, *, max_time_s: floa
         cycle += 1
         n_timed, cpu0 = len(counters.plan_time_ms), time.thread_time()
         with _collector_paused(timing.collector_between_cycles):
-            _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan, executor if closed else None,
-                    road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
-                    reference_fallback=cl_cfg.reference_fallback,
-                    fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
-                    alternative=(make_alternative if closed and cl_cfg.alternatives > 0 and resume is not None
-                                 else None),
-                    alternatives=cl_cfg.alternatives, alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
-                    commit_prefix=cl_cfg.commit_prefix,
-                    recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0,
-                    extend=extend_reference if extend is not None else None)
+            committed = _replan(make_plan, ref, counters, n_plan, cycle, n_rep + n_plan,
+                                executor if closed else None,
+                                road=road, vehicle=vehicle, beta_max_rad=cl_cfg.beta_max_rad,
+                                reference_fallback=cl_cfg.reference_fallback,
+                                fallback_from_measured=cl_cfg.fallback_realised_from == "measured",
+                                alternative=(make_alternative
+                                             if closed and cl_cfg.alternatives > 0 and resume is not None else None),
+                                alternatives=cl_cfg.alternatives,
+                                alternatives_time_max_s=cl_cfg.alternatives_time_max_s,
+                                commit_prefix=cl_cfg.commit_prefix,
+                                recovery_steps=timing.steps_per_primitive if closed and cl_cfg.recovery_root else 0)
+            if not committed and plan_recovery is not None and ref.last - ref.i_now <= n_rep + n_plan:
+                # Nothing replaces the committed reference before the next
+                # switch (terminal.failsafe_extend): drive on into the
+                # recovery from its end. Its time counts with the cycle's.
+                t_ext = time.perf_counter()
+                _extend_by_recovery(plan_recovery, ref, counters, cycle, executor if closed else None, road,
+                                    vehicle, cl_cfg.beta_max_rad)
+                if len(counters.plan_time_ms) > n_timed:
+                    counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_ext)
         if len(counters.plan_time_ms) > n_timed:
             counters.cycle_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
     _report(progress, cycle, driven, s_start, goal_s, status)
@@ -882,7 +884,7 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
             beta_max_rad: float, reference_fallback: bool = False, fallback_from_measured: bool = False,
             alternative: Callable[[int, float], Plan | None] | None = None, alternatives: int = 0,
             alternatives_time_max_s: float = math.inf, commit_prefix: bool = False,
-            recovery_steps: int = 0, extend: Callable[[], bool] | None = None) -> bool:
+            recovery_steps: int = 0) -> bool:
     """Plan from the state ``n_plan`` samples ahead on the committed
     reference and commit the new plan from there, unless it fails, ends
     before the committed one, or fails the fail-safe tail while the committed
@@ -942,37 +944,11 @@ def _replan(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cy
     its searches', its realisations' and the committed reference's LQR
     design (all must be done before the switch).
 
-    With ``extend`` (``terminal.failsafe_extend``: a call that extends the
-    committed reference by the fail-safe recovery from its end, True if it
-    did, :func:`_extend_by_recovery`), a cycle that commits nothing while
-    the committed reference ends before the next cycle's switch (within
-    ``n_rep_next`` samples) extends it. (A plan without a recovery at its
-    end is still committed then, as before: it carries the car 6.4 s on, a
-    recovery 0.8-1.6 s, and the next cycle usually replaces it.) The
-    extension's time counts with the cycle's.
-
-    Returns True if a plan was committed."""
-    n_timed = len(counters.plan_time_ms)
-    if _replan_cycle(make_plan, ref, counters, n_plan, cycle, n_rep_next, closed_loop, road=road,
-                     vehicle=vehicle, beta_max_rad=beta_max_rad, reference_fallback=reference_fallback,
-                     fallback_from_measured=fallback_from_measured, alternative=alternative,
-                     alternatives=alternatives, alternatives_time_max_s=alternatives_time_max_s,
-                     commit_prefix=commit_prefix, recovery_steps=recovery_steps):
-        return True
-    if extend is not None and ref.last - ref.i_now <= n_rep_next:
-        t_ext = time.perf_counter()
-        extend()
-        if len(counters.plan_time_ms) > n_timed:
-            counters.plan_time_ms[-1] += 1e3 * (time.perf_counter() - t_ext)
-    return False
-
-
-def _replan_cycle(make_plan, ref: _Reference, counters: DriveCounters, n_plan: int, cycle: int, n_rep_next: int,
-                  closed_loop: ClosedLoopExecutor | None, *, road: Road,
-                  vehicle: Vehicle, beta_max_rad: float, reference_fallback: bool, fallback_from_measured: bool,
-                  alternative: Callable[[int, float], Plan | None] | None, alternatives: int,
-                  alternatives_time_max_s: float, commit_prefix: bool, recovery_steps: int) -> bool:
-    """:func:`_replan`'s cycle: True if it committed a plan."""
+    Returns True if a plan was committed (else :func:`drive` may extend a
+    reference about to run out, :func:`_extend_by_recovery`; a plan
+    without a recovery at its end is still committed when it is the only
+    one left: it carries the car 6.4 s on, a recovery 0.8-1.6 s, and the
+    next cycle usually replaces it)."""
     i_pred = ref.i_now + n_plan
     if i_pred > ref.last:
         return False

@@ -124,7 +124,8 @@ def _window_function(vehicle: Vehicle, surface: Surface, step_s: float, steps: i
     between) and D scaled by ``c`` (RK4, ``substeps`` steps per control
     step); and the Jacobian of ``Y`` (stacked column by column) with respect
     to ``y0``. Their derivatives do not depend on the position and heading.
-    Built once per car, surface and numbers in a process (:mod:`esm.common.memo`)."""
+    Built once per car, surface and numbers in a process (functools.lru_cache;
+    :mod:`esm.common.memo` says why)."""
     c = ca.SX.sym("c")
     y0 = ca.SX.sym("y0", len(FIT_STATES))
     A = ca.SX.sym("A", N_INPUTS + 1, steps + 1)
