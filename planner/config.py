@@ -265,6 +265,10 @@ class CostsConfig:
                                      doc="with envelope_on_line: 'all' = the line's envelope everywhere (heuristic, "
                                          "overspeed term, prunes, terminal checks, fail-safe tail); 'heuristic' = "
                                          "in the heuristic's progress bound only, the centreline's for the rest")
+    envelope_drift_braking: bool = field(bool, doc="the envelope brakes into curves at the car's quasi-steady "
+                                                   "braking-drift limit (esm.limits.drift_braking, at the lateral "
+                                                   "acceleration the curve asks for) where that exceeds the rear "
+                                                   "axle's straight-line braking")
     envelope_beta_max_rad: float = field(float, "rad", positive=True,
                                          doc="the envelope's corner speeds come from equilibria with |beta| up to this")
     prune_lateral: bool = field(bool, doc="drop children that cannot null their speed towards the nearer road "

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from esm.limits import braking_pass
+from esm.limits import DriftBraking, braking_pass
 from esm.manifold import Manifold
 from planner.road import OPEN_EXTENSION_M, Road
 
@@ -66,19 +66,26 @@ def rear_braking_share(surface, lam_brake: float, mu_y: np.ndarray, mu_x: float 
     return np.minimum(left / max(mu_x, 1e-12), 1.0)
 
 
-def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_brake, g_mps2):
+def _combined_braking_pass(v_cap_mps, ds_m, brake_mps2, kappa_1pm, surface, lam_brake, g_mps2,
+                           drift: DriftBraking | None = None):
     """Backward braking pass: at station ``i`` the deceleration ``brake_mps2``
     [m/s^2] is scaled by :func:`rear_braking_share` of the lateral friction
-    ``v^2 kappa / g`` the car needs there at the speed it must reach.
+    ``v^2 kappa / g`` the car needs there at the speed it must reach
+    (``lam_brake`` None: not scaled). With ``drift``
+    (:class:`esm.limits.DriftBraking`) the deceleration is at least the
+    quasi-steady braking drift's at that lateral acceleration ``v^2 kappa``.
     ``ds_m``: the distance driven from one station to the next [m], one
     number or one per step."""
     v = np.array(v_cap_mps, dtype=float)
     h = np.broadcast_to(np.asarray(ds_m, dtype=float), (max(len(v) - 1, 0),))
-    mu_x = straight_braking_friction(surface, lam_brake)
+    mu_x = straight_braking_friction(surface, lam_brake) if lam_brake is not None else None
     for i in range(len(v) - 2, -1, -1):
         b = brake_mps2
-        if kappa_1pm[i] > 0:
-            b = brake_mps2 * float(rear_braking_share(surface, lam_brake, v[i + 1] ** 2 * kappa_1pm[i] / g_mps2, mu_x))
+        a_lat = v[i + 1] ** 2 * kappa_1pm[i]
+        if kappa_1pm[i] > 0 and lam_brake is not None:
+            b = brake_mps2 * float(rear_braking_share(surface, lam_brake, a_lat / g_mps2, mu_x))
+        if drift is not None and kappa_1pm[i] > 0:
+            b = max(b, float(drift.at(a_lat)))
         v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * b * h[i]))
     return v
 
@@ -127,6 +134,10 @@ class EnvelopeBound:
         width_share: share of the usable road width added to the radius.
         beta_max_rad: corner speeds from the equilibria with |beta| up to this [rad].
         ds_m, dv_mps: table spacing; dt_s: integration step of the table.
+        drift_braking: a :class:`esm.limits.DriftBraking` table: into a
+            curve the braking pass slows at least as fast as the car's
+            quasi-steady braking drift at the lateral acceleration the
+            envelope's radius asks for (None: the rear axle's braking alone).
         line: ``(s_m, d_m)`` of a smooth racing line (stations and lateral
             offsets [m]); with it the corner radius is the larger of the
             line's own (smoothed over the window) and the centreline's plus
@@ -142,7 +153,7 @@ class EnvelopeBound:
                  v_max_mps: float, car_width_m: float, duration_s: float, k_max: int,
                  window_m: float = 20.0, width_share: float = 1.0, beta_max_rad: float = np.inf, ds_m: float = 1.0,
                  dv_mps: float = 0.5, dt_s: float = 0.05, lam_brake: float | None = None,
-                 line: tuple[np.ndarray, np.ndarray] | None = None):
+                 line: tuple[np.ndarray, np.ndarray] | None = None, drift_braking: DriftBraking | None = None):
         self.road, self.Ts, self.v_max = road, duration_s, v_max_mps
         L = road.length_m
         if road.closed:
@@ -174,9 +185,9 @@ class EnvelopeBound:
         # Backward pass: braking limit ahead of slow corners (over the
         # distance driven between stations: on the line, ds / gain).
         step = ds_m if line is None else ds_m / np.maximum(0.5 * (gain[1:] + gain[:-1]), 1e-3)
-        if lam_brake is not None:
+        if lam_brake is not None or drift_braking is not None:
             v_env = _combined_braking_pass(v_cap, step, brake_mps2, 1.0 / R_eff, manifold.surface,
-                                           lam_brake, manifold.vehicle.gravity_mps2)
+                                           lam_brake, manifold.vehicle.gravity_mps2, drift_braking)
         else:
             v_env = braking_pass(v_cap, step, brake_mps2)
         self._s = s

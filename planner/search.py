@@ -49,7 +49,7 @@ from typing import Any, Hashable
 
 import numpy as np
 
-from esm.limits import longitudinal_limits
+from esm.limits import drift_braking_cached as _drift_braking, longitudinal_limits
 from esm.manifold import Manifold
 from esm.model import InputIndex, StateIndex
 from esm.params import Surface, Vehicle
@@ -518,13 +518,17 @@ class Planner:
         #: ``costs.envelope_line_scope: heuristic`` the envelope on the line.
         self.distance_bound = None
         if costs.heuristic_envelope:
+            drift = (_drift_braking(vehicle, surface, costs.envelope_beta_max_rad)
+                     if costs.envelope_drift_braking else None)
+
             def envelope(line):
                 return EnvelopeBound(
                     road, manifold, self.limits.accel_max_mps2, self.limits.brake_max_mps2, vehicle.v_max_mps,
                     vehicle.width_m, timing.primitive_duration_s,
                     timing.horizon_primitives + costs.terminal_extra_primitives,
                     window_m=costs.envelope_window_m, width_share=costs.envelope_width_share,
-                    beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip(), line=line)
+                    beta_max_rad=costs.envelope_beta_max_rad, lam_brake=self._peak_braking_slip(), line=line,
+                    drift_braking=drift)
 
             everywhere = costs.envelope_on_line and costs.envelope_line_scope == "all"
             self.envelope_bound = envelope(smooth_line if everywhere else None)

@@ -87,6 +87,7 @@ costs:                         # cost (metres of progress lost), heuristic, enve
   envelope_width_share: 1.0    # [-] share of the usable width (road - car) added to the corner radius
   envelope_on_line: false      # true = the envelope also knows the smooth racing line: radius max(line's, centreline's + width), centreline progress per metre driven on the line
   envelope_line_scope: all     # with envelope_on_line: all = everywhere the envelope is used; heuristic = the heuristic's progress bound only
+  envelope_drift_braking: false  # true = into curves the envelope brakes at the car's quasi-steady braking-drift limit (esm.limits.drift_braking: 4-5.6 m/s^2 on gravel against the rear axle's 2.4), not at the straight-line rear braking
   envelope_beta_max_rad: 1.0   # [rad] corner speeds of the envelope from equilibria with |beta| up to this
   prune_lateral: true          # drop children that cannot turn away from the nearer edge in time (at the friction limit)
   lateral_accel_share: 1.0     # [-] share of the tyres' friction limit D g for that check (1 = the physical bound)

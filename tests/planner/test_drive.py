@@ -348,6 +348,13 @@ def test_shipped_terminal_viability_is_default_plus_seven_values():
     assert _sections_except(tv, load_planner_config(), set()) == changed
 
 
+def test_shipped_drift_braking_is_the_default_with_the_drift_braking_envelope():
+    base = load_planner_config()
+    db = load_planner_config(DEFAULT_CONFIG_PATH.parent / "drift_braking.yaml")
+    assert not base.costs.envelope_drift_braking
+    assert db == base.replace(costs={"envelope_drift_braking": True})
+
+
 def test_shipped_no_deadline_is_the_default_without_the_deadline():
     """``planner/configs/no_deadline.yaml`` changes only
     ``timing.search_deadline_s`` (to 0, no deadline), as the tests' own

@@ -162,3 +162,40 @@ def _overspeed(planner, s, v):
     from planner.costs import overspeed_cost_m
 
     return overspeed_cost_m(planner.envelope_bound.overspeed_mps(s, v), planner.active_costs)
+
+
+def test_the_drift_braking_envelope_brakes_at_the_tables_rate_where_the_road_curves(manifold, limits):
+    from esm.limits import drift_braking_cached
+    # A 60 m arc running into a 15 m one: on the wide arc before the tight one
+    # the car brakes while it corners at v^2 / 60.
+    road = road_from_segments("spiral", [{"straight": {"length_m": 50.5}},
+                                         {"arc": {"radius_m": 60.0, "angle_deg": 90.0, "direction": "left"}},
+                                         {"arc": {"radius_m": 15.0, "angle_deg": 120.0, "direction": "left"}},
+                                         {"straight": {"length_m": 100.0}}],
+                              closed=False, width_left_m=HALF_WIDTH, width_right_m=HALF_WIDTH)
+    table = drift_braking_cached(manifold.vehicle, manifold.surface)
+    plain = _envelope(road, manifold, limits, window_m=1.0, width_share=0.0)
+    drift = _envelope(road, manifold, limits, window_m=1.0, width_share=0.0, drift_braking=table)
+    s = np.arange(0.0, road.length_m, 1.0)
+    e0, e1 = plain.envelope_mps(s), drift.envelope_mps(s)
+    # the same corner speeds, never below the plain envelope, and well above it on the wide arc
+    np.testing.assert_array_equal(drift.v_cap, plain.v_cap)
+    assert np.all(e1 >= e0)
+    wide = (s > 52.0) & (s < 50.5 + 60.0 * math.pi / 2 - 2.0)
+    assert np.max((e1 - e0)[wide]) > 2.0
+    # Where the drift envelope brakes on the wide arc, v^2 falls by 2 b per metre with
+    # b = max(rear braking, the table at the lateral acceleration v^2 / R of the next station).
+    st = drift._s
+    i = np.where((st > 52.0) & (st < 50.5 + 60.0 * math.pi / 2 - 2.0))[0][:-1]
+    braking = drift.v_env[i] < drift.v_cap[i] - 1e-9
+    assert braking.sum() > 10
+    i = i[braking]
+    v_next = drift.v_env[i + 1]
+    b = np.maximum(limits.brake_max_mps2, table.at(v_next ** 2 / 60.0))
+    np.testing.assert_allclose(drift.v_env[i] ** 2 - v_next ** 2, 2.0 * b * 1.0, rtol=1e-6)
+    # On the straight before the arcs (no curve) it brakes at the rear axle's rate.
+    j = np.where((st > 0.0) & (st < 49.0))[0]
+    j = j[drift.v_env[j] < drift.v_cap[j] - 1e-9]
+    if len(j):
+        np.testing.assert_allclose(drift.v_env[j] ** 2 - drift.v_env[j + 1] ** 2, 2.0 * limits.brake_max_mps2,
+                                   rtol=1e-6)
