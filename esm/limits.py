@@ -166,23 +166,20 @@ def drift_braking(vehicle: Vehicle, surface: Surface, beta_max_rad: float = 1.0,
     A, Bt, S = np.meshgrid(a_grid, betas, np.arange(len(starts)), indexing="ij")
     d0 = np.array([s[0] for s in starts])[S]
     l0 = np.array([s[1] for s in starts])[S]
-    best = np.full(len(a_grid), np.inf)
-    first = None
+    n_a = len(a_grid)
+    rows = np.arange(n_a)
+    best = np.full(n_a, np.inf)
+    first = None                  # (beta, delta, lam) of each entry at the first speed
     for v in speeds_mps:
         r = A / v
         d, lam, ok = _quasi_steady_inputs(vehicle, surface, float(v), r.ravel(), Bt.ravel(), d0.ravel(), l0.ravel())
         vdot = dynamics(vehicle, surface, np.full(d.shape, float(v)), Bt.ravel(), r.ravel(), d, lam).v_dot
-        decel = np.where(ok, -vdot, -np.inf).reshape(A.shape)
-        flat = decel.reshape(len(a_grid), -1)
-        k = np.argmax(flat, axis=1)
-        top = np.maximum(flat[np.arange(len(a_grid)), k], 0.0)
+        decel = np.where(ok, -vdot, -np.inf).reshape(n_a, -1)      # per entry: every side-slip and start
+        k = np.argmax(decel, axis=1)
         if first is None:
-            idx = np.unravel_index(k, A.shape[1:])
-            first = (Bt[np.arange(len(a_grid)), idx[0], idx[1]],
-                     d.reshape(A.shape)[np.arange(len(a_grid)), idx[0], idx[1]],
-                     lam.reshape(A.shape)[np.arange(len(a_grid)), idx[0], idx[1]])
-        best = np.minimum(best, top)
-    return DriftBraking(a_grid, best, first[0], first[1], first[2], tuple(float(v) for v in speeds_mps))
+            first = tuple(x.reshape(n_a, -1)[rows, k] for x in (Bt, d, lam))
+        best = np.minimum(best, np.maximum(decel[rows, k], 0.0))
+    return DriftBraking(a_grid, best, *first, tuple(float(v) for v in speeds_mps))
 
 
 @functools.lru_cache(maxsize=16)
